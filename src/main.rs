@@ -1,0 +1,36 @@
+//! The `formation-gs` binary: argument parsing and exit codes over the library's commands.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Ground station for formation flight of Crazyflies under OptiTrack motion capture.
+#[derive(Parser)]
+#[command(name = "formation-gs", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result: anyhow::Result<ExitCode> = match cli.command {};
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            // Bad input (a scenario, a path, a URI) is the usual failure: exit status 2.
+            eprintln!("error: {err:#}");
+            ExitCode::from(2)
+        }
+    }
+}
