@@ -4,3 +4,5 @@
 //! server for dry runs), the pose sources the flight runtime reads from (live NatNet, MCAP
 //! replay, simulation), the mocap MCAP recording format, and the Y-up → Z-up conversion at its
 //! boundary. It knows nothing of planning or flights.
+
+pub mod natnet;
