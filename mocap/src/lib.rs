@@ -5,4 +5,11 @@
 //! replay, simulation), the mocap MCAP recording format, and the Y-up → Z-up conversion at its
 //! boundary. It knows nothing of planning or flights.
 
+pub mod axes;
+pub mod client;
+pub mod frame;
 pub mod natnet;
+pub mod record;
+pub mod replay;
+pub mod server;
+pub mod source;

@@ -41,6 +41,9 @@ pub struct BodyInfo {
 /// A stream of mocap frames.
 pub trait PoseSource: Send {
     /// The next frame; `Ok(None)` when the source has ended (a replay ran out, a feed closed).
+    ///
+    /// Must be cancel-safe: callers poll it inside `select!` (the NatNet server does), so a
+    /// future dropped before it completes must leave the source as it was, losing no frame.
     fn next_frame(&mut self) -> BoxFuture<'_, Result<Option<MocapFrame>, SourceError>>;
 
     /// The clock this source times frames with; compare pose ages on it.
