@@ -292,7 +292,6 @@ impl Worker {
         }
     }
 
-
     fn server_info(&self) -> ServerInfo<'_> {
         let (multicast, group) = match self.config.transport {
             ServerTransport::Multicast { group, .. } => (true, group),
