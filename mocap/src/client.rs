@@ -256,16 +256,14 @@ impl NatNetClient {
     ) -> Result<ServerSummary, ClientError> {
         let waited =
             tokio::time::timeout(timeout, self.status.wait_for(|s| s.server.is_some())).await;
-        match waited {
-            Ok(Ok(status)) => Ok(status
-                .server
-                .clone()
-                .unwrap_or_else(|| unreachable_summary())),
-            _ => Err(ClientError::NoServer {
-                server: self.server,
-                waited: timeout,
-            }),
-        }
+        let server = match waited {
+            Ok(Ok(status)) => status.server.clone(),
+            _ => None,
+        };
+        server.ok_or(ClientError::NoServer {
+            server: self.server,
+            waited: timeout,
+        })
     }
 
     /// A snapshot of the connection state and counters.
@@ -286,18 +284,6 @@ impl NatNetClient {
     /// The transport in use (multicast with the interface resolved).
     pub fn transport(&self) -> Transport {
         self.transport
-    }
-}
-
-// `wait_for` only returns once `server` is `Some`; this keeps the code free of `unwrap`.
-fn unreachable_summary() -> ServerSummary {
-    ServerSummary {
-        application: String::new(),
-        app_version: Version::default(),
-        natnet_version: Version::default(),
-        clock_frequency: None,
-        data_port: None,
-        multicast_group: None,
     }
 }
 
