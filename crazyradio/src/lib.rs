@@ -4,6 +4,12 @@
 //! dongle, radio URIs, CRTP packets, safelink, link statistics, and the `Link` trait with a
 //! USB and a simulated implementation. It knows nothing of planning or flights.
 
+pub mod driver;
+pub mod link;
 pub mod packet;
+pub mod safelink;
+pub mod sim_link;
+pub mod stats;
+pub mod usb;
 
 pub use packet::{Packet, PacketError};

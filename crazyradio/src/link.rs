@@ -1,0 +1,648 @@
+//! The [`Link`] trait the flight runtime talks to, and what both radios share under it.
+//!
+//! Two layers. Below, a [`Transceiver`] moves raw radio packets: "send these bytes to this
+//! channel/rate/address and give me the ack", or send without an ack. The USB driver
+//! ([`crate::driver::Crazyradio`]) and the simulated radio ([`crate::sim_link::SimRadio`]) are
+//! transceivers. Above, [`LinkCore`] turns a transceiver into per-drone links: safelink
+//! (handshake, sequence bits, resending unacked packets unchanged, dropping duplicate
+//! downlink), link statistics, and decoding ack payloads into CRTP [`Packet`]s. The async
+//! [`Link`] is implemented by [`RadioLink`] (a transceiver on its own thread, which is how the
+//! blocking USB I/O stays off the tokio workers) and by [`crate::sim_link::SimLink`].
+
+use std::collections::HashMap;
+use std::fmt;
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread;
+
+use thiserror::Error;
+use tokio::sync::{mpsc, oneshot};
+
+use crate::driver::RadioError;
+use crate::packet::Packet;
+use crate::safelink::{self, Downlink, Handshake, HostSafelink};
+use crate::stats::{LinkStats, StatsWindow};
+
+/// The address every Crazyflie also listens on, never acking: broadcasts go here.
+pub const BROADCAST_ADDRESS: [u8; 5] = [0xFF, 0xE7, 0xE7, 0xE7, 0xE7];
+
+/// The most bytes one radio packet (or one ack payload) carries.
+pub const MAX_RADIO_PAYLOAD: usize = 32;
+
+/// Radio data rate (the wValue of the dongle's SET_DATA_RATE request).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum DataRate {
+    R250K = 0,
+    R1M = 1,
+    R2M = 2,
+}
+
+impl DataRate {
+    pub const ALL: [DataRate; 3] = [DataRate::R250K, DataRate::R1M, DataRate::R2M];
+
+    /// The wValue of SET_DATA_RATE.
+    pub fn code(self) -> u16 {
+        self as u16
+    }
+}
+
+impl fmt::Display for DataRate {
+    /// As written in a radio URI: `250K`, `1M`, `2M`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            DataRate::R250K => "250K",
+            DataRate::R1M => "1M",
+            DataRate::R2M => "2M",
+        })
+    }
+}
+
+/// Where a radio packet goes: channel (0..=125), data rate and 5-byte address (in the order
+/// written in a URI, which is the order the dongle takes them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct RadioTarget {
+    pub channel: u8,
+    pub rate: DataRate,
+    pub address: [u8; 5],
+}
+
+impl RadioTarget {
+    pub fn new(channel: u8, rate: DataRate, address: [u8; 5]) -> Self {
+        Self {
+            channel,
+            rate,
+            address,
+        }
+    }
+
+    /// The broadcast address on `channel` at `rate`.
+    pub fn broadcast(channel: u8, rate: DataRate) -> Self {
+        Self::new(channel, rate, BROADCAST_ADDRESS)
+    }
+}
+
+impl fmt::Display for RadioTarget {
+    /// `channel/rate/ADDRESS`, the tail of a radio URI.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}/", self.channel, self.rate)?;
+        for byte in self.address {
+            write!(f, "{byte:02X}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Up to 32 bytes inline: an ack payload (or any radio packet) without an allocation.
+#[derive(Clone, Copy, PartialEq, Eq, Default)]
+pub struct AckPayload {
+    len: u8,
+    data: [u8; MAX_RADIO_PAYLOAD],
+}
+
+impl AckPayload {
+    pub const EMPTY: AckPayload = AckPayload {
+        len: 0,
+        data: [0; MAX_RADIO_PAYLOAD],
+    };
+
+    /// `None` when `bytes` is longer than 32.
+    pub fn from_slice(bytes: &[u8]) -> Option<Self> {
+        if bytes.len() > MAX_RADIO_PAYLOAD {
+            return None;
+        }
+        let mut data = [0; MAX_RADIO_PAYLOAD];
+        data[..bytes.len()].copy_from_slice(bytes);
+        Some(Self {
+            len: bytes.len() as u8,
+            data,
+        })
+    }
+
+    /// A one-byte payload (a bare header, as the Crazyflie's empty ack).
+    pub fn from_byte(byte: u8) -> Self {
+        let mut data = [0; MAX_RADIO_PAYLOAD];
+        data[0] = byte;
+        Self { len: 1, data }
+    }
+
+    /// The payload of a CRTP packet: its header and payload bytes.
+    pub fn from_packet(packet: &Packet) -> Self {
+        let mut data = [0; MAX_RADIO_PAYLOAD];
+        data[0] = packet.header();
+        let payload = packet.payload();
+        data[1..1 + payload.len()].copy_from_slice(payload);
+        Self {
+            len: 1 + payload.len() as u8,
+            data,
+        }
+    }
+
+    pub fn as_slice(&self) -> &[u8] {
+        &self.data[..self.len as usize]
+    }
+
+    pub fn len(&self) -> usize {
+        self.len as usize
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The first byte (0 when empty).
+    pub fn header(&self) -> u8 {
+        self.data[0]
+    }
+
+    /// Replaces the first byte; no effect on an empty payload.
+    pub fn set_header(&mut self, header: u8) {
+        if self.len > 0 {
+            self.data[0] = header;
+        }
+    }
+}
+
+impl fmt::Debug for AckPayload {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "AckPayload({:02X?})", self.as_slice())
+    }
+}
+
+/// One transfer's result as the dongle reports it: the status byte decoded, and the ack
+/// payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RawAck {
+    /// Status bit 0: an ack came back.
+    pub received: bool,
+    /// Status bit 1: the power detector saw more than −64 dBm.
+    pub power_detector: bool,
+    /// Status bits 7..4: hardware retransmissions (ARC when no ack came back).
+    pub retries: u8,
+    pub payload: AckPayload,
+}
+
+impl RawAck {
+    /// The result of a transfer nobody acked after `arc` retransmissions.
+    pub fn lost(arc: u8) -> Self {
+        Self {
+            received: false,
+            power_detector: false,
+            retries: arc,
+            payload: AckPayload::EMPTY,
+        }
+    }
+}
+
+/// A radio that sends raw packets: the USB dongle or the simulated radio.
+pub trait Transceiver {
+    /// Sends 1..=32 bytes to `to` and waits for the ack (or its absence).
+    fn send_packet(&mut self, to: &RadioTarget, bytes: &[u8]) -> Result<RawAck, RadioError>;
+
+    /// Sends 1..=32 bytes to `to` once, asking for no ack.
+    fn send_no_ack(&mut self, to: &RadioTarget, bytes: &[u8]) -> Result<(), RadioError>;
+
+    /// Sends several packets without acks. The dongle can carry two equal-length packets in
+    /// one USB transfer; the default sends them one by one.
+    fn send_many_no_ack(&mut self, to: &RadioTarget, packets: &[&[u8]]) -> Result<(), RadioError> {
+        for packet in packets {
+            self.send_no_ack(to, packet)?;
+        }
+        Ok(())
+    }
+}
+
+impl<T: Transceiver + ?Sized> Transceiver for Box<T> {
+    fn send_packet(&mut self, to: &RadioTarget, bytes: &[u8]) -> Result<RawAck, RadioError> {
+        (**self).send_packet(to, bytes)
+    }
+
+    fn send_no_ack(&mut self, to: &RadioTarget, bytes: &[u8]) -> Result<(), RadioError> {
+        (**self).send_no_ack(to, bytes)
+    }
+
+    fn send_many_no_ack(&mut self, to: &RadioTarget, packets: &[&[u8]]) -> Result<(), RadioError> {
+        (**self).send_many_no_ack(to, packets)
+    }
+}
+
+/// A drone as the link addresses it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Target {
+    pub radio: RadioTarget,
+    /// Use safelink (a radio URI's `safelink=0` turns it off).
+    pub safelink: bool,
+}
+
+impl Target {
+    pub fn new(radio: RadioTarget) -> Self {
+        Self {
+            radio,
+            safelink: true,
+        }
+    }
+
+    pub fn without_safelink(radio: RadioTarget) -> Self {
+        Self {
+            radio,
+            safelink: false,
+        }
+    }
+}
+
+/// All drones listening on one channel and rate: the broadcast address there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct BroadcastGroup {
+    pub channel: u8,
+    pub rate: DataRate,
+}
+
+impl BroadcastGroup {
+    pub fn target(&self) -> RadioTarget {
+        RadioTarget::broadcast(self.channel, self.rate)
+    }
+}
+
+/// A drone's answer to one packet.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Ack {
+    /// Hardware retransmissions of the transfer that got through.
+    pub retries: u8,
+    pub power_detector: bool,
+    /// Radio transfers spent on this packet, resends and handshake included.
+    pub attempts: u32,
+    /// The CRTP packet the drone sent back in the ack, if any (null packets and safelink
+    /// duplicates are not downlink).
+    pub downlink: Option<Packet>,
+}
+
+/// Why a packet did not get through.
+#[derive(Debug, Error)]
+pub enum LinkError {
+    #[error("no ack from {target} after {attempts} transfers")]
+    NoAck { target: RadioTarget, attempts: u32 },
+    #[error("radio: {0}")]
+    Radio(#[from] RadioError),
+    #[error("the radio thread has stopped")]
+    Closed,
+    #[error("{count} packets for one broadcast: at most {max}")]
+    TooManyPackets { count: usize, max: usize },
+}
+
+/// Safelink and retry settings of a link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LinkConfig {
+    /// Enable handshake tries (cflib: 10).
+    pub safelink_tries: u32,
+    /// Resends of an unacked packet, unchanged, before giving up (each transfer already has
+    /// the dongle's ARC hardware retries). After giving up on a safelink drone the link
+    /// redoes the handshake before its next packet, because the drone may or may not have
+    /// the abandoned packet, and only a reset puts both counters in a known state.
+    pub resend_limit: u32,
+    /// Statistics window in transfers (cflib: 100).
+    pub stats_window: usize,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        Self {
+            safelink_tries: safelink::DEFAULT_ENABLE_TRIES,
+            resend_limit: 2,
+            stats_window: crate::stats::DEFAULT_WINDOW,
+        }
+    }
+}
+
+/// Statistics of every drone a link has talked to, readable from any thread.
+pub type SharedStats = Arc<Mutex<HashMap<RadioTarget, StatsWindow>>>;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// Safelink wanted, handshake not done (or to be redone).
+    NeedsHandshake,
+    Safe(HostSafelink),
+    /// No safelink: asked for, or the firmware acked but never echoed the handshake.
+    Plain,
+}
+
+/// Per-drone links over one transceiver: safelink, resends, statistics, ack decoding.
+pub struct LinkCore<T> {
+    radio: T,
+    config: LinkConfig,
+    modes: HashMap<RadioTarget, Mode>,
+    stats: SharedStats,
+}
+
+impl<T: Transceiver> LinkCore<T> {
+    pub fn new(radio: T, config: LinkConfig) -> Self {
+        Self {
+            radio,
+            config,
+            modes: HashMap::new(),
+            stats: SharedStats::default(),
+        }
+    }
+
+    pub fn radio(&self) -> &T {
+        &self.radio
+    }
+
+    pub fn radio_mut(&mut self) -> &mut T {
+        &mut self.radio
+    }
+
+    /// A handle on the statistics this core keeps.
+    pub fn shared_stats(&self) -> SharedStats {
+        Arc::clone(&self.stats)
+    }
+
+    pub fn stats(&self, to: &RadioTarget) -> Option<LinkStats> {
+        read_stats(&self.stats, to)
+    }
+
+    /// Sends `packet` to `to` and returns the drone's ack: handshake first if safelink is
+    /// wanted and not yet on; the packet resent unchanged while unacked, up to the limit.
+    pub fn exchange(&mut self, to: &Target, packet: &Packet) -> Result<Ack, LinkError> {
+        let mut attempts = 0;
+        let wanted = if to.safelink {
+            Mode::NeedsHandshake
+        } else {
+            Mode::Plain
+        };
+        let mut mode = *self.modes.entry(to.radio).or_insert(wanted);
+        if !to.safelink {
+            mode = Mode::Plain;
+        } else if mode == Mode::NeedsHandshake {
+            mode = self.handshake(&to.radio, &mut attempts)?;
+        }
+
+        let bytes = AckPayload::from_packet(packet);
+        let mut bytes = bytes;
+        if let Mode::Safe(counters) = mode {
+            bytes.set_header(counters.stamp(bytes.header()));
+        }
+        for _ in 0..=self.config.resend_limit {
+            let raw = self.radio.send_packet(&to.radio, bytes.as_slice())?;
+            attempts += 1;
+            self.record(&to.radio, &raw);
+            if !raw.received {
+                continue;
+            }
+            let payload = raw.payload.as_slice();
+            let downlink = match mode {
+                Mode::Safe(mut counters) => {
+                    let seen = counters.on_acked(payload);
+                    mode = Mode::Safe(counters);
+                    match seen {
+                        Downlink::New(bytes) => Some(bytes),
+                        Downlink::Duplicate => {
+                            self.with_stats(&to.radio, StatsWindow::record_duplicate);
+                            None
+                        }
+                        Downlink::None => None,
+                    }
+                }
+                _ => (!payload.is_empty()).then_some(payload),
+            };
+            let downlink = match downlink.map(Packet::from_bytes) {
+                Some(Ok(packet)) if !packet.is_null() => Some(packet),
+                Some(Err(err)) => {
+                    // A payload that is no CRTP packet (32 bytes is one too many): count the
+                    // ack, drop the bytes.
+                    tracing::warn!(target = %to.radio, %err, "undecodable ack payload dropped");
+                    None
+                }
+                _ => None,
+            };
+            if downlink.is_some() {
+                self.with_stats(&to.radio, StatsWindow::record_downlink);
+            }
+            self.modes.insert(to.radio, mode);
+            return Ok(Ack {
+                retries: raw.retries,
+                power_detector: raw.power_detector,
+                attempts,
+                downlink,
+            });
+        }
+        if matches!(mode, Mode::Safe(_)) {
+            self.modes.insert(to.radio, Mode::NeedsHandshake);
+        }
+        Err(LinkError::NoAck {
+            target: to.radio,
+            attempts,
+        })
+    }
+
+    fn handshake(&mut self, to: &RadioTarget, attempts: &mut u32) -> Result<Mode, LinkError> {
+        let stats = Arc::clone(&self.stats);
+        let window = self.config.stats_window;
+        let outcome = safelink::enable(&mut self.radio, to, self.config.safelink_tries, |raw| {
+            record_into(&stats, window, to, raw)
+        })?;
+        let mode = match outcome {
+            Handshake::Enabled { attempts: n } => {
+                *attempts += n;
+                Mode::Safe(HostSafelink::new())
+            }
+            Handshake::Unsupported { attempts: n } => {
+                *attempts += n;
+                tracing::warn!(target = %to, "drone acks but does not echo the safelink handshake: sending without safelink");
+                Mode::Plain
+            }
+            Handshake::NoAck { attempts: n } => {
+                return Err(LinkError::NoAck {
+                    target: *to,
+                    attempts: *attempts + n,
+                });
+            }
+        };
+        self.modes.insert(*to, mode);
+        Ok(mode)
+    }
+
+    /// Sends `packets` to every drone of `group`, without acks.
+    pub fn broadcast(
+        &mut self,
+        group: &BroadcastGroup,
+        packets: &[Packet],
+    ) -> Result<(), LinkError> {
+        const MAX: usize = 16;
+        if packets.len() > MAX {
+            return Err(LinkError::TooManyPackets {
+                count: packets.len(),
+                max: MAX,
+            });
+        }
+        let encoded: Vec<AckPayload> = packets.iter().map(AckPayload::from_packet).collect();
+        let slices: Vec<&[u8]> = encoded.iter().map(AckPayload::as_slice).collect();
+        self.radio.send_many_no_ack(&group.target(), &slices)?;
+        Ok(())
+    }
+
+    fn record(&self, to: &RadioTarget, raw: &RawAck) {
+        record_into(&self.stats, self.config.stats_window, to, raw);
+    }
+
+    fn with_stats(&self, to: &RadioTarget, f: impl FnOnce(&mut StatsWindow)) {
+        let mut table = self.stats.lock().unwrap_or_else(PoisonError::into_inner);
+        f(table
+            .entry(*to)
+            .or_insert_with(|| StatsWindow::new(self.config.stats_window)));
+    }
+}
+
+fn record_into(stats: &SharedStats, window: usize, to: &RadioTarget, raw: &RawAck) {
+    let mut table = stats.lock().unwrap_or_else(PoisonError::into_inner);
+    table
+        .entry(*to)
+        .or_insert_with(|| StatsWindow::new(window))
+        .record(raw.received.then_some(raw.retries));
+}
+
+fn read_stats(stats: &SharedStats, to: &RadioTarget) -> Option<LinkStats> {
+    let table = stats.lock().unwrap_or_else(PoisonError::into_inner);
+    table.get(to).map(StatsWindow::snapshot)
+}
+
+/// A boxed future, so that [`Link`] can be used as `dyn Link`.
+pub type LinkFuture<'a, T> = Pin<Box<dyn Future<Output = T> + Send + 'a>>;
+
+/// What the flight runtime sends packets through: one radio (a dongle, or the simulation).
+pub trait Link: Send + Sync {
+    /// Sends `packet` to one drone and waits for its ack.
+    fn send(&self, to: Target, packet: Packet) -> LinkFuture<'_, Result<Ack, LinkError>>;
+
+    /// Sends one packet to each of several drones, in order, in one trip to the radio (a
+    /// tick's setpoints); one result per packet.
+    fn send_all(&self, batch: Vec<(Target, Packet)>)
+    -> LinkFuture<'_, Vec<Result<Ack, LinkError>>>;
+
+    /// Sends `packets` (at most 16) to every drone of `group`, without acks.
+    fn broadcast(
+        &self,
+        group: BroadcastGroup,
+        packets: Vec<Packet>,
+    ) -> LinkFuture<'_, Result<(), LinkError>>;
+
+    /// Statistics of the link to one drone, once a packet has been sent to it.
+    fn stats(&self, to: &RadioTarget) -> Option<LinkStats>;
+}
+
+enum Request {
+    Send {
+        to: Target,
+        packet: Packet,
+        reply: oneshot::Sender<Result<Ack, LinkError>>,
+    },
+    SendAll {
+        batch: Vec<(Target, Packet)>,
+        reply: oneshot::Sender<Vec<Result<Ack, LinkError>>>,
+    },
+    Broadcast {
+        group: BroadcastGroup,
+        packets: Vec<Packet>,
+        reply: oneshot::Sender<Result<(), LinkError>>,
+    },
+}
+
+/// A [`Link`] over a transceiver that lives on its own thread: blocking USB calls never run
+/// on a tokio worker. The async side sends requests through a channel and awaits a oneshot
+/// reply. Dropping the link closes the channel and the thread ends after its current request.
+pub struct RadioLink {
+    requests: mpsc::Sender<Request>,
+    stats: SharedStats,
+}
+
+impl RadioLink {
+    /// Moves `radio` onto a new thread named `name`.
+    pub fn spawn<T>(radio: T, config: LinkConfig, name: &str) -> std::io::Result<Self>
+    where
+        T: Transceiver + Send + 'static,
+    {
+        let mut core = LinkCore::new(radio, config);
+        let stats = core.shared_stats();
+        let (requests, mut inbox) = mpsc::channel::<Request>(64);
+        thread::Builder::new()
+            .name(name.to_owned())
+            .spawn(move || {
+                while let Some(request) = inbox.blocking_recv() {
+                    // A dropped reply means the caller stopped waiting; nothing to do about it.
+                    match request {
+                        Request::Send { to, packet, reply } => {
+                            let _ = reply.send(core.exchange(&to, &packet));
+                        }
+                        Request::SendAll { batch, reply } => {
+                            let results = batch
+                                .iter()
+                                .map(|(to, packet)| core.exchange(to, packet))
+                                .collect();
+                            let _ = reply.send(results);
+                        }
+                        Request::Broadcast {
+                            group,
+                            packets,
+                            reply,
+                        } => {
+                            let _ = reply.send(core.broadcast(&group, &packets));
+                        }
+                    }
+                }
+            })?;
+        Ok(Self { requests, stats })
+    }
+
+    async fn call<R>(&self, request: Request, reply: oneshot::Receiver<R>) -> Result<R, LinkError> {
+        self.requests
+            .send(request)
+            .await
+            .map_err(|_| LinkError::Closed)?;
+        reply.await.map_err(|_| LinkError::Closed)
+    }
+}
+
+impl Link for RadioLink {
+    fn send(&self, to: Target, packet: Packet) -> LinkFuture<'_, Result<Ack, LinkError>> {
+        Box::pin(async move {
+            let (reply, rx) = oneshot::channel();
+            self.call(Request::Send { to, packet, reply }, rx).await?
+        })
+    }
+
+    fn send_all(
+        &self,
+        batch: Vec<(Target, Packet)>,
+    ) -> LinkFuture<'_, Vec<Result<Ack, LinkError>>> {
+        Box::pin(async move {
+            let count = batch.len();
+            let (reply, rx) = oneshot::channel();
+            match self.call(Request::SendAll { batch, reply }, rx).await {
+                Ok(results) => results,
+                Err(_) => (0..count).map(|_| Err(LinkError::Closed)).collect(),
+            }
+        })
+    }
+
+    fn broadcast(
+        &self,
+        group: BroadcastGroup,
+        packets: Vec<Packet>,
+    ) -> LinkFuture<'_, Result<(), LinkError>> {
+        Box::pin(async move {
+            let (reply, rx) = oneshot::channel();
+            self.call(
+                Request::Broadcast {
+                    group,
+                    packets,
+                    reply,
+                },
+                rx,
+            )
+            .await?
+        })
+    }
+
+    fn stats(&self, to: &RadioTarget) -> Option<LinkStats> {
+        read_stats(&self.stats, to)
+    }
+}
