@@ -3,10 +3,19 @@
 //! This crate owns the bytes between a ground station and its drones: the USB driver for the
 //! dongle, radio URIs, CRTP packets, safelink, link statistics, and the `Link` trait with a
 //! USB and a simulated implementation. It knows nothing of planning or flights.
+//!
+//! Layout (CRTP side):
+//! - [`packet`]: the CRTP [`Packet`] (header, ≤ 30-byte payload) and the named [`packet::CrtpPort`]s.
+//! - [`uri`]: radio URIs `radio://dongle/channel/rate/address?options`, parsed and printed.
+//! - [`crtp`]: typed messages, [`crtp::Uplink`] / [`crtp::Downlink`], to and from `Packet`s
+//!   (setpoints, localization and packed broadcasts, high-level commander, supervisor, log,
+//!   echo, protocol version), and the firmware's quaternion compression.
 
 pub mod driver;
 pub mod link;
+pub mod crtp;
 pub mod packet;
+pub mod uri;
 pub mod safelink;
 pub mod sim_link;
 pub mod stats;

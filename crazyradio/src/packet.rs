@@ -11,6 +11,59 @@ pub const MAX_PAYLOAD: usize = 30;
 /// A CRTP port (bits 7..4 of the header).
 pub type Port = u8;
 
+/// The CRTP ports a ground station talks to, with the names Bitcraze's firmware and cflib use.
+///
+/// [`Packet`] keeps the raw port number (any of 0..=15 is a valid header); this enum names
+/// the ones with a meaning, so that encoders and dispatch read like the firmware's `crtp.h`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum CrtpPort {
+    Console = 0,
+    Param = 2,
+    /// The legacy roll/pitch/yaw-rate/thrust commander.
+    Commander = 3,
+    Mem = 4,
+    Log = 5,
+    Localization = 6,
+    GenericSetpoint = 7,
+    HighLevelCommander = 8,
+    /// The supervisor (CRTP protocol version 12 and later).
+    Supervisor = 9,
+    Platform = 13,
+    Link = 15,
+}
+
+impl CrtpPort {
+    /// The port number as it appears in the header.
+    pub const fn number(self) -> Port {
+        self as u8
+    }
+
+    /// The named port for `port`, if it has one.
+    pub const fn from_number(port: Port) -> Option<Self> {
+        Some(match port {
+            0 => Self::Console,
+            2 => Self::Param,
+            3 => Self::Commander,
+            4 => Self::Mem,
+            5 => Self::Log,
+            6 => Self::Localization,
+            7 => Self::GenericSetpoint,
+            8 => Self::HighLevelCommander,
+            9 => Self::Supervisor,
+            13 => Self::Platform,
+            15 => Self::Link,
+            _ => return None,
+        })
+    }
+}
+
+impl From<CrtpPort> for Port {
+    fn from(port: CrtpPort) -> Self {
+        port.number()
+    }
+}
+
 /// Why bytes are not a CRTP packet.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum PacketError {
@@ -72,6 +125,11 @@ impl Packet {
 
     pub fn port(&self) -> Port {
         self.port
+    }
+
+    /// The named port of this packet, if its port number has a name.
+    pub fn crtp_port(&self) -> Option<CrtpPort> {
+        CrtpPort::from_number(self.port)
     }
 
     pub fn channel(&self) -> u8 {
