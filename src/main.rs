@@ -13,7 +13,10 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Plan a scenario: search, reallocation, corridors; print a summary, write JSON / SVG.
+    Plan(formation_gs::cli::plan::PlanArgs),
+}
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
@@ -24,7 +27,9 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    let result: anyhow::Result<ExitCode> = match cli.command {};
+    let result: anyhow::Result<ExitCode> = match cli.command {
+        Command::Plan(args) => formation_gs::cli::plan::run(args),
+    };
     match result {
         Ok(code) => code,
         Err(err) => {

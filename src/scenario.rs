@@ -78,6 +78,19 @@ pub struct PlannerParams {
     /// Corridor clearance from the exact obstacles, m.
     pub safe_distance: f64,
     pub weights: Weights,
+    /// Minimum turning radius of the formation center's Hybrid A* primitives, m; by default
+    /// three grid cells.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub turning_radius: Option<f64>,
+    /// The cruise speed the horizon is sized for, m/s: the number of samples L is at least what
+    /// the longest path needs at this speed (and at a_max/2 to speed up and slow down). By
+    /// default only the acceleration bound sizes it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cruise_speed: Option<f64>,
+    /// How far a safe corridor may grow from its expansion point in each of ±x, ±y, m; by
+    /// default ten grid cells.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub corridor_extent: Option<f64>,
 }
 
 impl Default for PlannerParams {
@@ -88,6 +101,9 @@ impl Default for PlannerParams {
             a_max: 3.0,
             safe_distance: 0.4,
             weights: Weights::default(),
+            turning_radius: None,
+            cruise_speed: None,
+            corridor_extent: None,
         }
     }
 }
@@ -118,5 +134,269 @@ impl Default for Weights {
             alpha1: 1.0,
             alpha2: 2.5,
         }
+    }
+}
+
+/// Why a scenario could not be used. Every message names the file and, for a bad value, the
+/// field (as a dotted path, e.g. `drones[2].start`) or the drone at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("cannot read scenario {path}: {source}")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Syntax errors, unknown keys, wrong types: the parser's message (which names the key and
+    /// line) prefixed with the file.
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: {invalid}")]
+    Invalid { path: String, invalid: Invalid },
+}
+
+/// One invalid value: the field's dotted path and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct Invalid {
+    pub field: String,
+    pub message: String,
+}
+
+impl Invalid {
+    fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file: JSON when the name ends in `.json`, TOML otherwise.
+    pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref();
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: name.clone(),
+            source,
+        })?;
+        let is_json = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+        if is_json {
+            Self::from_json_str(&text, &name)
+        } else {
+            Self::from_toml_str(&text, &name)
+        }
+    }
+
+    /// Parses and validates TOML; `origin` names the source in messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: origin.to_owned(),
+            message: e.to_string().trim_end().to_owned(),
+        })?;
+        scenario.checked(origin)
+    }
+
+    /// Parses and validates JSON of the same shape as the TOML; `origin` names the source.
+    pub fn from_json_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        let scenario: Scenario = serde_json::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: origin.to_owned(),
+            message: e.to_string(),
+        })?;
+        scenario.checked(origin)
+    }
+
+    fn checked(self, origin: &str) -> Result<Self, ScenarioError> {
+        self.validate().map_err(|invalid| ScenarioError::Invalid {
+            path: origin.to_owned(),
+            invalid,
+        })?;
+        Ok(self)
+    }
+
+    /// Checks what the types cannot: finite numbers, positive sizes, one shape point per
+    /// drone, unique ids, starts and goals on the map and outside the exact obstacles.
+    /// (Reachability and the inflated clearance are the planner's to judge.)
+    pub fn validate(&self) -> Result<(), Invalid> {
+        if self.name.trim().is_empty() {
+            return Err(Invalid::new("name", "must not be empty"));
+        }
+        let m = &self.map;
+        positive("map.width", m.width)?;
+        positive("map.height", m.height)?;
+        positive("map.resolution", m.resolution)?;
+        if m.resolution > m.width.min(m.height) {
+            return Err(Invalid::new(
+                "map.resolution",
+                format!(
+                    "{} m is coarser than the map ({} × {} m)",
+                    m.resolution, m.width, m.height
+                ),
+            ));
+        }
+        let cells = (m.width / m.resolution).ceil() * (m.height / m.resolution).ceil();
+        if cells > MAX_CELLS {
+            return Err(Invalid::new(
+                "map.resolution",
+                format!("{cells:.0} grid cells is more than the planner's limit of {MAX_CELLS:.0}"),
+            ));
+        }
+        for (i, c) in m.circles.iter().enumerate() {
+            finite2(&format!("map.circles[{i}].center"), c.center)?;
+            positive(&format!("map.circles[{i}].radius"), c.radius)?;
+        }
+        for (i, r) in m.rects.iter().enumerate() {
+            finite2(&format!("map.rects[{i}].min"), r.min)?;
+            finite2(&format!("map.rects[{i}].max"), r.max)?;
+            if !(r.min[0] < r.max[0] && r.min[1] < r.max[1]) {
+                return Err(Invalid::new(
+                    format!("map.rects[{i}]"),
+                    format!("min {:?} must be below and left of max {:?}", r.min, r.max),
+                ));
+            }
+        }
+
+        let f = &self.formation;
+        finite("formation.start_heading", f.start_heading)?;
+        finite("formation.goal_heading", f.goal_heading)?;
+        for (i, p) in f.shape.iter().enumerate() {
+            finite2(&format!("formation.shape[{i}]"), *p)?;
+        }
+        if self.drones.is_empty() {
+            return Err(Invalid::new(
+                "drones",
+                "at least one [[drones]] entry is needed",
+            ));
+        }
+        if f.shape.len() != self.drones.len() {
+            return Err(Invalid::new(
+                "formation.shape",
+                format!(
+                    "has {} points but there are {} drones (one shape point per drone, in order)",
+                    f.shape.len(),
+                    self.drones.len()
+                ),
+            ));
+        }
+        let mut seen = std::collections::BTreeMap::new();
+        for (i, d) in self.drones.iter().enumerate() {
+            if let Some(first) = seen.insert(d.id, i) {
+                return Err(Invalid::new(
+                    format!("drones[{i}].id"),
+                    format!(
+                        "drone id {} is used twice (drones[{first}] and drones[{i}])",
+                        d.id
+                    ),
+                ));
+            }
+            for (what, p) in [("start", d.start), ("goal", d.goal)] {
+                let field = format!("drones[{i}].{what}");
+                finite2(&field, p)?;
+                if !(0.0..=m.width).contains(&p[0]) || !(0.0..=m.height).contains(&p[1]) {
+                    return Err(Invalid::new(
+                        field,
+                        format!(
+                            "drone {} {what} {p:?} is off the {} × {} m map",
+                            d.id, m.width, m.height
+                        ),
+                    ));
+                }
+                if let Some(o) = self.obstacle_containing(p) {
+                    return Err(Invalid::new(
+                        field,
+                        format!("drone {} {what} {p:?} is inside obstacle {o}", d.id),
+                    ));
+                }
+            }
+        }
+
+        let p = &self.planner;
+        positive("planner.dt", p.dt)?;
+        positive("planner.a_max", p.a_max)?;
+        non_negative("planner.r_safe", p.r_safe)?;
+        non_negative("planner.safe_distance", p.safe_distance)?;
+        if let Some(r) = p.turning_radius {
+            positive("planner.turning_radius", r)?;
+        }
+        if let Some(v) = p.cruise_speed {
+            positive("planner.cruise_speed", v)?;
+        }
+        if let Some(e) = p.corridor_extent {
+            positive("planner.corridor_extent", e)?;
+        }
+        let w = &p.weights;
+        for (name, v) in [
+            ("p", w.p),
+            ("q", w.q),
+            ("beta1", w.beta1),
+            ("beta2", w.beta2),
+            ("gamma1", w.gamma1),
+            ("gamma2", w.gamma2),
+            ("alpha1", w.alpha1),
+            ("alpha2", w.alpha2),
+        ] {
+            non_negative(&format!("planner.weights.{name}"), v)?;
+        }
+        Ok(())
+    }
+
+    /// The first exact obstacle containing `p`, described for a message (`map.circles[0]`).
+    fn obstacle_containing(&self, p: [f64; 2]) -> Option<String> {
+        let circles = self.map.circles.iter().enumerate().filter_map(|(i, c)| {
+            let (dx, dy) = (p[0] - c.center[0], p[1] - c.center[1]);
+            (dx.hypot(dy) < c.radius).then(|| format!("map.circles[{i}]"))
+        });
+        let rects = self.map.rects.iter().enumerate().filter_map(|(i, r)| {
+            let inside = p[0] > r.min[0] && p[0] < r.max[0] && p[1] > r.min[1] && p[1] < r.max[1];
+            inside.then(|| format!("map.rects[{i}]"))
+        });
+        circles.chain(rects).next()
+    }
+}
+
+/// The largest grid the planner accepts (a 2000 × 2000 grid): beyond it a typo in
+/// `resolution` would only show up as the planner running out of memory.
+const MAX_CELLS: f64 = 4.0e6;
+
+fn finite(field: &str, v: f64) -> Result<(), Invalid> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(Invalid::new(field, format!("{v} is not a finite number")))
+    }
+}
+
+fn finite2(field: &str, v: [f64; 2]) -> Result<(), Invalid> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            field,
+            format!("{v:?} has a non-finite coordinate"),
+        ))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), Invalid> {
+    finite(field, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            field,
+            format!("{v} must be greater than zero"),
+        ))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), Invalid> {
+    finite(field, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Invalid::new(field, format!("{v} must not be negative")))
     }
 }

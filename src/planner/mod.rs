@@ -4,5 +4,15 @@
 //! formation center, swarm-A* per UAV (Algorithm 1), waypoint reallocation (Algorithm 2),
 //! safe corridors (3.3), and distributed trajectory optimization (3.4).
 
+pub mod cohesion;
+pub mod corridor;
 pub mod geometry;
+pub mod hybrid_astar;
+pub mod map;
+pub mod plan;
+pub mod realloc;
+pub mod svg;
+pub mod swarm_astar;
 pub mod trajectory;
+
+pub use plan::{DronePlan, Plan, PlanError, SearchResult};

@@ -1,0 +1,76 @@
+//! `formation-gs plan SCENARIO [--json FILE] [--svg FILE]`: plan a scenario, print a summary
+//! (horizon, stage times, cohesion with the scenario's α2 and with plain A*), and write the
+//! plan as JSON and the search stage as SVG.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+
+use crate::planner::cohesion;
+use crate::planner::plan::{self, Plan};
+use crate::planner::svg;
+use crate::scenario::Scenario;
+
+/// Arguments of `plan`.
+#[derive(Debug, clap::Args)]
+pub struct PlanArgs {
+    /// Scenario file (TOML, or JSON when it ends in .json).
+    pub scenario: PathBuf,
+    /// Write the plan as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Write a drawing of the map, corridors and paths to this SVG file.
+    #[arg(long, value_name = "FILE")]
+    pub svg: Option<PathBuf>,
+}
+
+pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
+    let scenario = Scenario::load(&args.scenario)?;
+    let file = args.scenario.display().to_string();
+    let result = plan::search(&scenario).with_context(|| format!("{file}: cannot plan"))?;
+    let comparison = cohesion::compare(&scenario, &result)
+        .with_context(|| format!("{file}: cannot run the plain-A* comparison"))?;
+    let plan: Plan =
+        plan::plan_from(&scenario, result).with_context(|| format!("{file}: cannot plan"))?;
+
+    let alpha2 = scenario.planner.weights.alpha2;
+    println!(
+        "{}: {} drones, L = {} ({:.2} s at Δt = {} s)",
+        plan.scenario,
+        plan.drones.len(),
+        plan.horizon(),
+        plan.horizon() as f64 * plan.dt,
+        plan.dt
+    );
+    let stages: Vec<String> = plan
+        .timing_ms
+        .iter()
+        .map(|(k, v)| format!("{k} {v:.2}"))
+        .collect();
+    println!("timing (ms): {}", stages.join(", "));
+    let n = comparison.alpha2.obstacles();
+    println!(
+        "cohesion (obstacles passed by every UAV on the center's side): α2 = {alpha2}: {}/{n}, α2 = 0 (plain A*): {}/{n}",
+        n - comparison.alpha2.split_count(),
+        n - comparison.plain.split_count(),
+    );
+
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&plan).context("serializing the plan")?;
+        std::fs::write(path, text + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    if let Some(path) = &args.svg {
+        let caption = format!(
+            "cohesion: α2 = {alpha2} keeps {}/{n} obstacles on the center's side; plain A* {}/{n}",
+            n - comparison.alpha2.split_count(),
+            n - comparison.plain.split_count(),
+        );
+        std::fs::write(path, svg::render(&plan, Some(&caption)))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

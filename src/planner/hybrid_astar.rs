@@ -1,0 +1,389 @@
+//! Hybrid A* for the formation center (Algorithm 1, line 2): a search over continuous
+//! (x, y, heading) states whose successors are arcs of bounded curvature, pruned by one state
+//! per (grid cell, heading bin). An analytic shot — the shortest Dubins curve to the goal pose —
+//! ends the search, so the path arrives at g_c with heading ω_g exactly.
+//!
+//! The heading here is both the direction of travel and the formation's orientation ω_c^k, as
+//! in the paper. It is kept unwrapped along the path (it changes continuously), so
+//! ω_c^k − ω_s is the formation's actual rotation; the last heading equals ω_g modulo 2π.
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap, HashSet};
+use std::f64::consts::{PI, TAU};
+
+use dubins_paths::f64::{DubinsPath, PosRot};
+
+use crate::planner::geometry::{CenterPose, Vec2};
+use crate::planner::map::GridMap;
+
+/// Tuning of the center search.
+#[derive(Debug, Clone, Copy)]
+pub struct HybridParams {
+    /// Minimum turning radius of the primitives and of the analytic shot, m.
+    pub turning_radius: f64,
+    /// Arc length of one primitive, m (more than a cell diagonal, so a successor leaves its
+    /// parent's cell).
+    pub step: f64,
+    pub heading_bins: usize,
+    /// Clearance every point of the path keeps from the exact obstacles, m.
+    pub clearance: f64,
+    /// Give up after this many expansions.
+    pub max_expansions: usize,
+}
+
+impl HybridParams {
+    pub fn for_map(map: &GridMap, turning_radius: f64) -> Self {
+        Self {
+            turning_radius,
+            step: 1.5 * map.resolution,
+            heading_bins: 72,
+            clearance: map.safe_distance,
+            max_expansions: 200_000,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    pos: Vec2,
+    heading: f64,
+    g: f64,
+    parent: u32,
+}
+
+#[derive(PartialEq)]
+struct Open {
+    f: f64,
+    node: u32,
+}
+
+impl Eq for Open {}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        // Min-heap on f; the node index breaks ties so the search is deterministic.
+        other
+            .f
+            .total_cmp(&self.f)
+            .then_with(|| other.node.cmp(&self.node))
+    }
+}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+const NO_PARENT: u32 = u32::MAX;
+
+/// Searches a center path from `start` to `goal` (poses with headings). Returns the poses at
+/// about `step` spacing, first exactly `start`, last exactly at `goal`'s position with its
+/// heading (unwrapped), or `None` when no path was found.
+pub fn hybrid_astar(
+    map: &GridMap,
+    start: CenterPose,
+    goal: CenterPose,
+    p: &HybridParams,
+) -> Option<Vec<CenterPose>> {
+    let d = p.clearance;
+    if !map.point_clear(start.position(), d) || !map.point_clear(goal.position(), d) {
+        return None;
+    }
+    let field = distance_field(map, goal.position(), d);
+    let heuristic = |pos: Vec2| {
+        let euclid = (goal.position() - pos).norm();
+        match map.cell_of(pos).map(|c| field[map.index(c)]) {
+            // The field runs between cell centers; a cell's slack keeps it from overestimating.
+            Some(f) if f.is_finite() => euclid.max(f - map.resolution),
+            _ => euclid + 1e6,
+        }
+    };
+    let kappa = 1.0 / p.turning_radius;
+    let curvatures = [0.0, kappa, -kappa, 0.5 * kappa, -0.5 * kappa];
+    let substeps = (p.step / (0.25 * map.resolution)).ceil().max(1.0) as usize;
+    let bin_width = TAU / p.heading_bins as f64;
+    let key = |pos: Vec2, heading: f64| -> Option<u64> {
+        let cell = map.cell_of(pos)?;
+        let bin = (heading.rem_euclid(TAU) / bin_width) as usize % p.heading_bins;
+        Some((map.index(cell) * p.heading_bins + bin) as u64)
+    };
+
+    let mut nodes = vec![Node {
+        pos: start.position(),
+        heading: start.heading,
+        g: 0.0,
+        parent: NO_PARENT,
+    }];
+    let mut best: HashMap<u64, f64> = HashMap::new();
+    let mut closed: HashSet<u64> = HashSet::new();
+    let mut open = BinaryHeap::new();
+    open.push(Open {
+        f: heuristic(start.position()),
+        node: 0,
+    });
+    let mut expansions = 0usize;
+    while let Some(Open { node, .. }) = open.pop() {
+        let n = nodes[node as usize];
+        let k = key(n.pos, n.heading)?;
+        if !closed.insert(k) {
+            continue;
+        }
+        if expansions % 3 == 0
+            && let Some(shot) = analytic_shot(map, &n, goal, p)
+        {
+            return Some(assemble(&nodes, node, shot, p.step));
+        }
+        expansions += 1;
+        if expansions > p.max_expansions {
+            return None;
+        }
+        'primitive: for &c in &curvatures {
+            let ds = p.step / substeps as f64;
+            let (mut pos, mut heading) = (n.pos, n.heading);
+            for _ in 0..substeps {
+                (pos, heading) = advance(pos, heading, c, ds);
+                if !map.point_clear(pos, d) {
+                    continue 'primitive;
+                }
+            }
+            let Some(k) = key(pos, heading) else {
+                continue;
+            };
+            if closed.contains(&k) {
+                continue;
+            }
+            // Turning costs a little more than going straight: fewer needless wiggles.
+            let g = n.g + p.step * (1.0 + 0.1 * (c * p.turning_radius).abs());
+            if best.get(&k).is_some_and(|&b| b <= g) {
+                continue;
+            }
+            best.insert(k, g);
+            nodes.push(Node {
+                pos,
+                heading,
+                g,
+                parent: node,
+            });
+            open.push(Open {
+                f: g + heuristic(pos),
+                node: (nodes.len() - 1) as u32,
+            });
+        }
+    }
+    None
+}
+
+/// Moves along an arc of curvature `c` (straight when zero) by arc length `ds`.
+fn advance(pos: Vec2, heading: f64, c: f64, ds: f64) -> (Vec2, f64) {
+    if c == 0.0 {
+        (pos + Vec2::new(heading.cos(), heading.sin()) * ds, heading)
+    } else {
+        let h1 = heading + c * ds;
+        let r = 1.0 / c;
+        let delta = Vec2::new(h1.sin() - heading.sin(), heading.cos() - h1.cos()) * r;
+        (pos + delta, h1)
+    }
+}
+
+/// The shortest Dubins curve from `n` to `goal`, sampled finely, if it stays clear.
+fn analytic_shot(
+    map: &GridMap,
+    n: &Node,
+    goal: CenterPose,
+    p: &HybridParams,
+) -> Option<Vec<CenterPose>> {
+    let q0 = PosRot::from_floats(n.pos.x, n.pos.y, n.heading.rem_euclid(TAU));
+    let q1 = PosRot::from_floats(goal.x, goal.y, goal.heading.rem_euclid(TAU));
+    let path = DubinsPath::shortest_from(q0, q1, p.turning_radius).ok()?;
+    let fine = 0.25 * map.resolution;
+    let mut samples = path.sample_many(fine);
+    samples.push(path.endpoint());
+    let mut out = Vec::with_capacity(samples.len());
+    let mut heading = n.heading;
+    for s in samples {
+        let pos = Vec2::new(s.x(), s.y());
+        if !map.point_clear(pos, p.clearance) {
+            return None;
+        }
+        heading = unwrap_near(s.rot(), heading);
+        out.push(CenterPose {
+            x: pos.x,
+            y: pos.y,
+            heading,
+        });
+    }
+    // The last sample is the goal itself.
+    if let Some(last) = out.last_mut() {
+        *last = CenterPose {
+            x: goal.x,
+            y: goal.y,
+            heading: unwrap_near(goal.heading, last.heading),
+        };
+    }
+    Some(out)
+}
+
+/// The angle equal to `a` modulo 2π that is nearest `reference`.
+pub fn unwrap_near(a: f64, reference: f64) -> f64 {
+    a + TAU * ((reference - a + PI) / TAU).floor()
+}
+
+/// The node chain from the start to `last`, then the shot resampled at about `step`.
+fn assemble(nodes: &[Node], last: u32, shot: Vec<CenterPose>, step: f64) -> Vec<CenterPose> {
+    let mut chain = Vec::new();
+    let mut i = last;
+    while i != NO_PARENT {
+        let n = nodes[i as usize];
+        chain.push(CenterPose {
+            x: n.pos.x,
+            y: n.pos.y,
+            heading: n.heading,
+        });
+        i = n.parent;
+    }
+    chain.reverse();
+    // The shot starts at the last node, already in the chain.
+    let mut travelled = 0.0;
+    let mut prev = shot[0].position();
+    let count = shot.len();
+    for (k, s) in shot.into_iter().enumerate().skip(1) {
+        travelled += (s.position() - prev).norm();
+        prev = s.position();
+        if travelled >= step - 1e-9 || k == count - 1 {
+            chain.push(s);
+            travelled = 0.0;
+        }
+    }
+    // A shot sample just before the goal may leave a tiny last step; merge it.
+    let n = chain.len();
+    if n >= 3 && (chain[n - 1].position() - chain[n - 2].position()).norm() < 0.25 * step {
+        chain.remove(n - 2);
+    }
+    chain
+}
+
+/// Grid distance (8-connected, no corner cutting) from `goal` to every cell center whose
+/// clearance reaches `d`: the obstacle-aware part of the heuristic.
+fn distance_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
+    let mut dist = vec![f64::INFINITY; map.nx * map.ny];
+    let Some(gc) = map.cell_of(goal) else {
+        return dist;
+    };
+    let passable = |c: (usize, usize)| map.cell_clearance(c) >= d && map.on_map(map.cell_center(c));
+    let mut heap = BinaryHeap::new();
+    let gi = map.index(gc);
+    dist[gi] = (map.cell_center(gc) - goal).norm();
+    heap.push(Open {
+        f: dist[gi],
+        node: gi as u32,
+    });
+    let res = map.resolution;
+    while let Some(Open { f, node }) = heap.pop() {
+        let idx = node as usize;
+        if f > dist[idx] {
+            continue;
+        }
+        let (i, j) = (idx % map.nx, idx / map.nx);
+        for (di, dj) in NEIGHBORS {
+            let (ni, nj) = (i as i64 + di, j as i64 + dj);
+            if ni < 0 || nj < 0 || ni >= map.nx as i64 || nj >= map.ny as i64 {
+                continue;
+            }
+            let nc = (ni as usize, nj as usize);
+            if !passable(nc) {
+                continue;
+            }
+            if di != 0
+                && dj != 0
+                && (!passable(((i as i64 + di) as usize, j))
+                    || !passable((i, (j as i64 + dj) as usize)))
+            {
+                continue;
+            }
+            let step = if di != 0 && dj != 0 {
+                res * 2f64.sqrt()
+            } else {
+                res
+            };
+            let ni = map.index(nc);
+            let nd = f + step;
+            if nd < dist[ni] {
+                dist[ni] = nd;
+                heap.push(Open {
+                    f: nd,
+                    node: ni as u32,
+                });
+            }
+        }
+    }
+    dist
+}
+
+/// The eight grid moves.
+pub const NEIGHBORS: [(i64, i64); 8] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (1, -1),
+    (-1, 1),
+    (-1, -1),
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{Circle, MapSpec};
+
+    #[test]
+    fn dubins_heading_convention_is_counterclockwise_from_x() {
+        let q0 = PosRot::from_floats(0.0, 0.0, 0.0);
+        let q1 = PosRot::from_floats(10.0, 0.0, 0.0);
+        let path = DubinsPath::shortest_from(q0, q1, 1.0).unwrap();
+        assert!((path.length() - 10.0).abs() < 1e-9);
+        let q1 = PosRot::from_floats(0.0, 10.0, PI / 2.0);
+        let q0 = PosRot::from_floats(0.0, 0.0, PI / 2.0);
+        let mid = DubinsPath::shortest_from(q0, q1, 1.0).unwrap().sample(5.0);
+        assert!(mid.x().abs() < 1e-9 && (mid.y() - 5.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn center_path_goes_around_a_disc_and_ends_at_the_goal_heading() {
+        let spec = MapSpec {
+            width: 30.0,
+            height: 30.0,
+            resolution: 1.0,
+            circles: vec![Circle {
+                center: [15.0, 15.0],
+                radius: 4.0,
+            }],
+            rects: vec![],
+        };
+        let map = GridMap::new(&spec, 0.4);
+        let start = CenterPose {
+            x: 15.0,
+            y: 3.0,
+            heading: PI / 2.0,
+        };
+        let goal = CenterPose {
+            x: 15.0,
+            y: 27.0,
+            heading: PI,
+        };
+        let p = HybridParams::for_map(&map, 3.0);
+        let path = hybrid_astar(&map, start, goal, &p).expect("a path");
+        assert_eq!(path[0], start);
+        let last = path.last().unwrap();
+        assert!((last.x - goal.x).abs() < 1e-9 && (last.y - goal.y).abs() < 1e-9);
+        assert!((last.heading - PI).rem_euclid(TAU) < 1e-6);
+        for w in path.windows(2) {
+            assert!(map.segment_clear(w[0].position(), w[1].position(), 0.0));
+            assert!((w[1].heading - w[0].heading).abs() < 1.0);
+        }
+        for s in &path {
+            assert!(map.clearance(s.position()) >= 0.4 - 1e-9);
+        }
+    }
+}

@@ -1,0 +1,440 @@
+//! The plan, and the pipeline that makes it: [`search`] runs the search half of the paper's
+//! planner (grid map, Hybrid A* for the center, swarm-A* per UAV, waypoint reallocation, safe
+//! corridors); [`plan`] turns a scenario into a [`Plan`].
+//!
+//! # Where trajectory optimization plugs in
+//!
+//! [`plan`] calls [`search`], then [`plan_from`], where — at the marked spot — the optimization stage (section 3.4)
+//! takes the [`SearchResult`] (its `aligned` center, paths and corridors, all L + 1 long) and
+//! fills each drone's trajectory and the plan's metrics. When it needs a longer horizon it
+//! calls [`densify`] with the larger point count to get a consistent center, paths and
+//! corridors again. Its stage times go into the same `timing_ms` map.
+//!
+//! Index k of `center`, of every `path` and of every `corridors` list is the instant k·Δt.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::planner::corridor;
+use crate::planner::geometry::{CenterPose, Rect, Vec2};
+use crate::planner::hybrid_astar::{self, HybridParams};
+use crate::planner::map::GridMap;
+use crate::planner::realloc::{self, insert_evenly};
+use crate::planner::swarm_astar::{self, PointIndex, Scratch, SwarmWeights};
+use crate::scenario::{MapSpec, PlannerParams, Scenario};
+
+/// A planned formation flight: plain data, deterministic for a given scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// The scenario's name.
+    pub scenario: String,
+    /// Δt between consecutive indices, s.
+    pub dt: f64,
+    /// The map the plan was made on (exact obstacles), for drawing and checking.
+    pub map: MapSpec,
+    /// The formation center's path with headings ω_c^k, L + 1 poses.
+    pub center: Vec<CenterPose>,
+    /// One entry per drone, in formation order.
+    pub drones: Vec<DronePlan>,
+    /// Wall time per stage, ms (`map`, `hybrid_astar`, `swarm_astar`, `reallocation`,
+    /// `corridors`, `search`, and later stages under their own names).
+    pub timing_ms: BTreeMap<String, f64>,
+}
+
+/// One drone's part of a plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DronePlan {
+    pub id: u32,
+    /// The reallocated discrete path, L + 1 points `[x, y]`, m.
+    pub path: Vec<[f64; 2]>,
+    /// The safe corridor of each path point, `[xmin, ymin, xmax, ymax]`, L + 1 boxes.
+    pub corridors: Vec<Rect>,
+}
+
+/// Why no plan could be made. Each names the drone (by id) or the stage at fault.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    #[error(
+        "drone {id}: {what} ({x:.3}, {y:.3}) is closer than safe_distance = {clearance} m to an obstacle",
+        x = point[0], y = point[1]
+    )]
+    TooClose {
+        id: u32,
+        what: &'static str,
+        point: [f64; 2],
+        clearance: f64,
+    },
+    #[error(
+        "the formation center's {what} ({x:.3}, {y:.3}) (the mean of the drones' {what}s) is closer than safe_distance = {clearance} m to an obstacle",
+        x = point[0], y = point[1]
+    )]
+    CenterTooClose {
+        what: &'static str,
+        point: [f64; 2],
+        clearance: f64,
+    },
+    #[error(
+        "no path for the formation center from the drones' mean start to their mean goal with turning radius {turning_radius} m (Hybrid A*)"
+    )]
+    CenterUnreachable { turning_radius: f64 },
+    #[error("drone {id}: goal unreachable from its start on the grid (swarm-A*)")]
+    Unreachable { id: u32 },
+    #[error(
+        "drone {id}: safe corridors {k} and {next} do not overlap even after inserting points",
+        next = k + 1
+    )]
+    CorridorGap { id: u32, k: usize },
+    #[error(
+        "drone {id}: path point {k} has no safe corridor (closer than safe_distance to an obstacle)"
+    )]
+    NoCorridor { id: u32, k: usize },
+}
+
+/// The search half's output: everything the optimization stage starts from.
+#[derive(Debug, Clone)]
+pub struct SearchResult {
+    pub map: GridMap,
+    /// Hybrid A*'s center path, about a cell and a half between poses.
+    pub center_search: Vec<CenterPose>,
+    /// Swarm-A*'s paths, one grid move between points, in drone order.
+    pub paths_search: Vec<Vec<Vec2>>,
+    /// The reallocated, corridor-covered result: L + 1 points everywhere.
+    pub aligned: Aligned,
+    pub timing_ms: BTreeMap<String, f64>,
+}
+
+/// Center path, UAV paths and their corridors, all the same length L + 1.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Aligned {
+    pub center: Vec<CenterPose>,
+    /// In drone order.
+    pub paths: Vec<Vec<Vec2>>,
+    /// `corridors[i][k]` contains `paths[i][k]`; `corridors[i][k] ∩ corridors[i][k+1] ≠ ∅`.
+    pub corridors: Vec<Vec<Rect>>,
+}
+
+impl Aligned {
+    /// L: the index of the last point.
+    pub fn horizon(&self) -> usize {
+        self.center.len().saturating_sub(1)
+    }
+}
+
+/// The largest h of Algorithm 2 (points inserted per segment).
+const MAX_INSERTED: usize = 10;
+
+/// How many times [`densify`] splits segments whose corridors do not overlap.
+const GAP_ROUNDS: usize = 6;
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// The minimum turning radius the center search uses (default: three cells).
+pub fn turning_radius(scenario: &Scenario) -> f64 {
+    scenario
+        .planner
+        .turning_radius
+        .unwrap_or(3.0 * scenario.map.resolution)
+}
+
+/// The corridors' growth limit per side (default: ten cells).
+pub fn corridor_extent(scenario: &Scenario) -> f64 {
+    scenario
+        .planner
+        .corridor_extent
+        .unwrap_or(10.0 * scenario.map.resolution)
+}
+
+/// The search half of the planner (Algorithms 1 and 2, section 3.3) on a validated scenario.
+pub fn search(scenario: &Scenario) -> Result<SearchResult, PlanError> {
+    let mut timing = BTreeMap::new();
+    let t_all = Instant::now();
+    let params = &scenario.planner;
+
+    let t = Instant::now();
+    let map = GridMap::new(&scenario.map, params.safe_distance);
+    timing.insert("map".to_owned(), ms_since(t));
+    for d in &scenario.drones {
+        for (what, p) in [("start", d.start), ("goal", d.goal)] {
+            if !map.point_clear(Vec2::new(p[0], p[1]), params.safe_distance) {
+                return Err(PlanError::TooClose {
+                    id: d.id,
+                    what,
+                    point: p,
+                    clearance: params.safe_distance,
+                });
+            }
+        }
+    }
+
+    let t = Instant::now();
+    let n = scenario.drones.len() as f64;
+    let mean = |f: fn(&crate::scenario::DroneSpec) -> [f64; 2]| {
+        scenario
+            .drones
+            .iter()
+            .map(|d| {
+                let p = f(d);
+                Vec2::new(p[0], p[1])
+            })
+            .sum::<Vec2>()
+            / n
+    };
+    let (s_c, g_c) = (mean(|d| d.start), mean(|d| d.goal));
+    for (what, p) in [("start", s_c), ("goal", g_c)] {
+        if !map.point_clear(p, params.safe_distance) {
+            return Err(PlanError::CenterTooClose {
+                what,
+                point: [p.x, p.y],
+                clearance: params.safe_distance,
+            });
+        }
+    }
+    let radius = turning_radius(scenario);
+    let start = CenterPose {
+        x: s_c.x,
+        y: s_c.y,
+        heading: scenario.formation.start_heading,
+    };
+    let goal = CenterPose {
+        x: g_c.x,
+        y: g_c.y,
+        heading: scenario.formation.goal_heading,
+    };
+    let center_search =
+        hybrid_astar::hybrid_astar(&map, start, goal, &HybridParams::for_map(&map, radius)).ok_or(
+            PlanError::CenterUnreachable {
+                turning_radius: radius,
+            },
+        )?;
+    timing.insert("hybrid_astar".to_owned(), ms_since(t));
+
+    let t = Instant::now();
+    let paths_search = swarm_paths(scenario, &map, &center_search, params.weights.alpha2)?;
+    timing.insert("swarm_astar".to_owned(), ms_since(t));
+
+    let t = Instant::now();
+    let (center, paths) = realloc::reallocate(&center_search, &paths_search, MAX_INSERTED);
+    let points = center.len().max(min_points(params, &paths, &center));
+    timing.insert("reallocation".to_owned(), ms_since(t));
+
+    let t = Instant::now();
+    let ids: Vec<u32> = scenario.drones.iter().map(|d| d.id).collect();
+    let aligned = densify(
+        &map,
+        &ids,
+        corridor_extent(scenario),
+        &center,
+        &paths,
+        points,
+    )?;
+    timing.insert("corridors".to_owned(), ms_since(t));
+    timing.insert("search".to_owned(), ms_since(t_all));
+
+    Ok(SearchResult {
+        map,
+        center_search,
+        paths_search,
+        aligned,
+        timing_ms: timing,
+    })
+}
+
+/// Swarm-A* for every drone against the center path, with the scenario's α1 and the given
+/// α2 (the scenario's own, or 0 for the plain-A* ablation).
+pub fn swarm_paths(
+    scenario: &Scenario,
+    map: &GridMap,
+    center: &[CenterPose],
+    alpha2: f64,
+) -> Result<Vec<Vec<Vec2>>, PlanError> {
+    let reference = PointIndex::new(
+        center.iter().map(CenterPose::position).collect(),
+        4.0 * map.resolution,
+    );
+    let weights = SwarmWeights {
+        alpha1: scenario.planner.weights.alpha1,
+        alpha2,
+    };
+    let mut scratch = Scratch::default();
+    scenario
+        .drones
+        .iter()
+        .map(|d| {
+            swarm_astar::swarm_astar(
+                map,
+                Vec2::new(d.start[0], d.start[1]),
+                Vec2::new(d.goal[0], d.goal[1]),
+                &reference,
+                weights,
+                &mut scratch,
+            )
+            .ok_or(PlanError::Unreachable { id: d.id })
+        })
+        .collect()
+}
+
+/// The fewest points (L + 1) that give the double integrator time to fly the longest path
+/// with |a| ≤ a_max: rest to rest at half the bound (the box bound is per axis, and paths
+/// turn), capped at the cruise speed when the scenario sets one.
+pub fn min_points(params: &PlannerParams, paths: &[Vec<Vec2>], center: &[CenterPose]) -> usize {
+    let length = |pts: &mut dyn Iterator<Item = Vec2>| {
+        let mut total = 0.0;
+        let mut prev: Option<Vec2> = None;
+        for p in pts {
+            if let Some(q) = prev {
+                total += (p - q).norm();
+            }
+            prev = Some(p);
+        }
+        total
+    };
+    let longest = paths
+        .iter()
+        .map(|p| length(&mut p.iter().copied()))
+        .chain([length(&mut center.iter().map(CenterPose::position))])
+        .fold(0.0, f64::max);
+    let a = 0.5 * params.a_max;
+    let mut time = 2.0 * (longest / a).sqrt();
+    if let Some(v) = params.cruise_speed
+        && longest > v * v / a
+    {
+        // Trapezoid: speed up to v, cruise, slow down.
+        time = longest / v + v / a;
+    }
+    (time / params.dt).ceil() as usize + 1
+}
+
+/// Densifies center and paths to `points` points each (never fewer than they have), builds
+/// the corridors, and inserts points into segments where consecutive corridors of any drone
+/// do not overlap — into every path and the center at once, so indices stay aligned. The
+/// result therefore has at least `points` points. `ids` name the drones in errors.
+pub fn densify(
+    map: &GridMap,
+    ids: &[u32],
+    extent: f64,
+    center: &[CenterPose],
+    paths: &[Vec<Vec2>],
+    points: usize,
+) -> Result<Aligned, PlanError> {
+    let len = paths
+        .iter()
+        .map(Vec::len)
+        .chain([center.len(), points])
+        .max()
+        .unwrap_or(0);
+    let mut center = insert_evenly(center, len);
+    let mut paths: Vec<Vec<Vec2>> = paths
+        .iter()
+        .map(|p| {
+            let mut p = insert_evenly(p, len);
+            realloc::extend(&mut p, len);
+            p
+        })
+        .collect();
+    realloc::extend(&mut center, len);
+
+    let mut round = 0;
+    loop {
+        let mut corridors = Vec::with_capacity(paths.len());
+        for (i, path) in paths.iter().enumerate() {
+            let id = ids.get(i).copied().unwrap_or(i as u32 + 1);
+            let mut boxes = Vec::with_capacity(path.len());
+            for (k, c) in corridor::corridors(map, path, extent)
+                .into_iter()
+                .enumerate()
+            {
+                boxes.push(c.ok_or(PlanError::NoCorridor { id, k })?);
+            }
+            corridors.push(boxes);
+        }
+        // Segments k (between k and k + 1) where some drone's corridors are disjoint.
+        let mut gaps: Vec<usize> = (0..center.len().saturating_sub(1))
+            .filter(|&k| {
+                corridors
+                    .iter()
+                    .any(|c: &Vec<Rect>| c[k].intersection(&c[k + 1]).is_none())
+            })
+            .collect();
+        if gaps.is_empty() {
+            return Ok(Aligned {
+                center,
+                paths,
+                corridors,
+            });
+        }
+        if round == GAP_ROUNDS {
+            let k = gaps[0];
+            let i = corridors
+                .iter()
+                .position(|c| c[k].intersection(&c[k + 1]).is_none())
+                .unwrap_or(0);
+            let id = ids.get(i).copied().unwrap_or(i as u32 + 1);
+            return Err(PlanError::CorridorGap { id, k });
+        }
+        gaps.dedup();
+        center = split_segments(&center, &gaps);
+        for p in &mut paths {
+            *p = split_segments(p, &gaps);
+        }
+        round += 1;
+    }
+}
+
+/// Inserts the midpoint of each listed segment (k between points k and k + 1; sorted).
+fn split_segments<T: realloc::Lerp>(path: &[T], segments: &[usize]) -> Vec<T> {
+    let mut out = Vec::with_capacity(path.len() + segments.len());
+    let mut next = segments.iter().peekable();
+    for (k, &p) in path.iter().enumerate() {
+        out.push(p);
+        if next.peek() == Some(&&k) && k + 1 < path.len() {
+            out.push(T::lerp(p, path[k + 1], 0.5));
+            next.next();
+        }
+    }
+    out
+}
+
+impl Plan {
+    /// The plan as the search leaves it (no trajectories yet).
+    pub fn from_search(scenario: &Scenario, result: &SearchResult) -> Plan {
+        let drones = scenario
+            .drones
+            .iter()
+            .zip(result.aligned.paths.iter().zip(&result.aligned.corridors))
+            .map(|(d, (path, corridors))| DronePlan {
+                id: d.id,
+                path: path.iter().map(|p| [p.x, p.y]).collect(),
+                corridors: corridors.clone(),
+            })
+            .collect();
+        Plan {
+            scenario: scenario.name.clone(),
+            dt: scenario.planner.dt,
+            map: scenario.map.clone(),
+            center: result.aligned.center.clone(),
+            drones,
+            timing_ms: result.timing_ms.clone(),
+        }
+    }
+
+    /// L: the index of the last sample.
+    pub fn horizon(&self) -> usize {
+        self.center.len().saturating_sub(1)
+    }
+}
+
+/// Plans a validated scenario: [`search`], then [`plan_from`].
+pub fn plan(scenario: &Scenario) -> Result<Plan, PlanError> {
+    plan_from(scenario, search(scenario)?)
+}
+
+/// The stages after the search, on its result.
+pub fn plan_from(scenario: &Scenario, result: SearchResult) -> Result<Plan, PlanError> {
+    // ── Optimization stage (section 3.4) plugs in here: from `result` (and `densify` for a
+    // longer horizon) to per-drone trajectories and metrics on the plan.
+    Ok(Plan::from_search(scenario, &result))
+}
