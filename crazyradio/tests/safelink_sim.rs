@@ -61,10 +61,13 @@ fn exactly_once_both_ways_under_loss() {
             }
         }
         let record = record.lock().unwrap();
-        assert_eq!(
-            record.handshakes, 1,
-            "seed {seed}: the link never had to resynchronize"
-        );
+        // The handshake may be heard several times (its ack can be lost too), but only before
+        // the first packet: the link never had to resynchronize.
+        let first_data = record
+            .heard
+            .iter()
+            .position(|p| p[..] != [0xFF, 0x05, 0x01]);
+        assert_eq!(first_data, Some(record.handshakes), "seed {seed}");
         let delivered: Vec<u32> = record.delivered.iter().map(|p| seq_of(p)).collect();
         assert_eq!(delivered, (0..N).collect::<Vec<_>>(), "seed {seed}: uplink");
         assert_eq!(
@@ -79,7 +82,13 @@ fn exactly_once_both_ways_under_loss() {
             record.heard.len()
         );
         let stats = core.stats(&AT).unwrap();
-        assert!(stats.duplicates_dropped > 0, "seed {seed}: {stats:?}");
+        // The drone resends a downlink packet only while the host has not taken it, so a
+        // correct pair of counters never shows the host a duplicate.
+        assert_eq!(stats.duplicates_dropped, 0, "seed {seed}: {stats:?}");
+        assert!(
+            stats.ack_rate < 1.0 && stats.sent > stats.acked,
+            "seed {seed}: {stats:?}"
+        );
         assert_eq!(stats.downlink, u64::from(DOWN));
     }
 }
