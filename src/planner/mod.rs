@@ -6,7 +6,10 @@
 
 pub mod cohesion;
 pub mod corridor;
+pub mod figures;
 pub mod geometry;
+pub mod metrics;
+pub mod optimize;
 pub mod hybrid_astar;
 pub mod map;
 pub mod plan;

@@ -1,0 +1,282 @@
+//! The numbers a plan is judged by (the paper's section 5, Table 2): per pair of UAVs the
+//! mean and standard deviation of the position and angle formation errors, plus the safety
+//! margins of the whole plan — the smallest distance between two UAVs and between a UAV and
+//! an obstacle, measured continuously along the straight segments between samples — and the
+//! peak acceleration.
+//!
+//! The formation error of pair (i, j) at sample k compares the actual relative vector
+//! q_i^k − q_j^k with the reference R_k (F_i^r − F_j^r), R_k = R(ω_c^k − ω_s): the position
+//! error is the norm of their difference, the angle error the angle between them. Means and
+//! standard deviations (population, over k = 0..L) follow.
+
+use serde::{Deserialize, Serialize};
+
+use crate::planner::geometry::{CenterPose, Vec2, rotation};
+use crate::planner::optimize::SolveReport;
+use crate::planner::trajectory::TrajectorySample;
+use crate::scenario::MapSpec;
+
+/// Table 2's row for one pair; `i` and `j` are drone ids, i before j in formation order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairMetrics {
+    pub i: u32,
+    pub j: u32,
+    /// Position error, m.
+    pub pos_err_mean: f64,
+    pub pos_err_std: f64,
+    /// Angle error, degrees.
+    pub ang_err_mean_deg: f64,
+    pub ang_err_std_deg: f64,
+}
+
+/// The plan's metrics, as they appear in the plan JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanMetrics {
+    pub pairs: Vec<PairMetrics>,
+    /// Smallest distance between two UAVs along the trajectories, m.
+    pub min_separation: f64,
+    /// Smallest distance from a UAV to an obstacle's exact shape along the trajectories
+    /// (negative inside), m.
+    pub min_obstacle_clearance: f64,
+    /// Largest per-axis |a| over all samples, m/s².
+    pub max_abs_accel: f64,
+    /// Per UAV, how the optimization went.
+    pub solver: Vec<SolveReport>,
+}
+
+/// The formation error of one pair at every sample (figures 8 and 10).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairSeries {
+    pub i: u32,
+    pub j: u32,
+    /// Position error per sample, m.
+    pub pos_err: Vec<f64>,
+    /// Angle error per sample, degrees.
+    pub ang_err_deg: Vec<f64>,
+}
+
+/// The trajectories' view needed for metrics: drone ids in formation order and samples.
+pub struct Flown<'a> {
+    pub ids: &'a [u32],
+    pub trajectories: &'a [&'a [TrajectorySample]],
+}
+
+fn p2(p: [f64; 2]) -> Vec2 {
+    Vec2::new(p[0], p[1])
+}
+
+/// Per-sample formation errors for every pair i < j.
+pub fn formation_errors(
+    flown: &Flown<'_>,
+    shape: &[Vec2],
+    start_heading: f64,
+    center: &[CenterPose],
+) -> Vec<PairSeries> {
+    let n = flown.trajectories.len().min(shape.len());
+    let mut out = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            let (ti, tj) = (flown.trajectories[i], flown.trajectories[j]);
+            let samples = ti.len().min(tj.len()).min(center.len());
+            let mut pos_err = Vec::with_capacity(samples);
+            let mut ang_err_deg = Vec::with_capacity(samples);
+            for k in 0..samples {
+                let reference = rotation(center[k].heading - start_heading) * (shape[i] - shape[j]);
+                let actual = p2(ti[k].p) - p2(tj[k].p);
+                pos_err.push((actual - reference).norm());
+                let cross = reference.x * actual.y - reference.y * actual.x;
+                ang_err_deg.push(cross.atan2(reference.dot(&actual)).abs().to_degrees());
+            }
+            out.push(PairSeries {
+                i: flown.ids[i],
+                j: flown.ids[j],
+                pos_err,
+                ang_err_deg,
+            });
+        }
+    }
+    out
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// All of Table 2 and the safety margins.
+pub fn plan_metrics(
+    flown: &Flown<'_>,
+    shape: &[Vec2],
+    start_heading: f64,
+    center: &[CenterPose],
+    map: &MapSpec,
+    solver: Vec<SolveReport>,
+) -> PlanMetrics {
+    let pairs = formation_errors(flown, shape, start_heading, center)
+        .into_iter()
+        .map(|s| {
+            let (pm, ps) = mean_std(&s.pos_err);
+            let (am, as_) = mean_std(&s.ang_err_deg);
+            PairMetrics {
+                i: s.i,
+                j: s.j,
+                pos_err_mean: pm,
+                pos_err_std: ps,
+                ang_err_mean_deg: am,
+                ang_err_std_deg: as_,
+            }
+        })
+        .collect();
+    PlanMetrics {
+        pairs,
+        min_separation: min_separation(flown.trajectories),
+        min_obstacle_clearance: min_obstacle_clearance(flown.trajectories, map),
+        max_abs_accel: flown
+            .trajectories
+            .iter()
+            .flat_map(|t| t.iter())
+            .map(|s| s.a[0].abs().max(s.a[1].abs()))
+            .fold(0.0, f64::max),
+        solver,
+    }
+}
+
+/// The point of segment [a, b] closest to the origin.
+pub(crate) fn segment_closest_to_origin(a: Vec2, b: Vec2) -> Vec2 {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    if len2 <= f64::EPSILON * f64::EPSILON {
+        return a;
+    }
+    let t = (-a.dot(&ab) / len2).clamp(0.0, 1.0);
+    a + ab * t
+}
+
+/// Smallest distance between two UAVs, over every pair and every interval: both move
+/// linearly over an interval, so their difference sweeps a segment.
+pub fn min_separation(trajectories: &[&[TrajectorySample]]) -> f64 {
+    let mut best = f64::INFINITY;
+    for (i, ti) in trajectories.iter().enumerate() {
+        for tj in &trajectories[i + 1..] {
+            let n = ti.len().min(tj.len());
+            for k in 0..n.saturating_sub(1) {
+                let d0 = p2(ti[k].p) - p2(tj[k].p);
+                let d1 = p2(ti[k + 1].p) - p2(tj[k + 1].p);
+                best = best.min(segment_closest_to_origin(d0, d1).norm());
+            }
+        }
+    }
+    best
+}
+
+/// Smallest signed distance from any trajectory segment to any obstacle (negative when a
+/// segment enters one).
+pub fn min_obstacle_clearance(trajectories: &[&[TrajectorySample]], map: &MapSpec) -> f64 {
+    let mut best = f64::INFINITY;
+    for t in trajectories {
+        for w in t.windows(2) {
+            let (a, b) = (p2(w[0].p), p2(w[1].p));
+            for c in &map.circles {
+                let center = p2(c.center);
+                best =
+                    best.min(segment_closest_to_origin(a - center, b - center).norm() - c.radius);
+            }
+            for r in &map.rects {
+                best = best.min(segment_rect_signed_distance(a, b, p2(r.min), p2(r.max)));
+            }
+        }
+    }
+    best
+}
+
+fn point_rect_distance(p: Vec2, min: Vec2, max: Vec2) -> f64 {
+    let dx = (min.x - p.x).max(0.0).max(p.x - max.x);
+    let dy = (min.y - p.y).max(0.0).max(p.y - max.y);
+    dx.hypot(dy)
+}
+
+/// Depth of `p` inside the rectangle (positive inside).
+fn rect_depth(p: Vec2, min: Vec2, max: Vec2) -> f64 {
+    (p.x - min.x)
+        .min(max.x - p.x)
+        .min(p.y - min.y)
+        .min(max.y - p.y)
+}
+
+/// Signed distance from segment [a, b] to an axis-aligned rectangle: the gap when they are
+/// apart, minus the deepest penetration when the segment enters it.
+fn segment_rect_signed_distance(a: Vec2, b: Vec2, min: Vec2, max: Vec2) -> f64 {
+    // Clip the segment to the rectangle (Liang–Barsky); a non-empty clip means contact.
+    let d = b - a;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    let mut hit = true;
+    for axis in 0..2 {
+        if d[axis].abs() < 1e-15 {
+            if a[axis] < min[axis] || a[axis] > max[axis] {
+                hit = false;
+            }
+        } else {
+            let (mut lo, mut hi) = (
+                (min[axis] - a[axis]) / d[axis],
+                (max[axis] - a[axis]) / d[axis],
+            );
+            if lo > hi {
+                std::mem::swap(&mut lo, &mut hi);
+            }
+            t0 = t0.max(lo);
+            t1 = t1.min(hi);
+        }
+    }
+    if hit && t0 <= t1 {
+        // Depth is concave along the segment: ternary search for its maximum.
+        let (mut lo, mut hi) = (t0, t1);
+        for _ in 0..100 {
+            let m1 = lo + (hi - lo) / 3.0;
+            let m2 = hi - (hi - lo) / 3.0;
+            if rect_depth(a + d * m1, min, max) < rect_depth(a + d * m2, min, max) {
+                lo = m1;
+            } else {
+                hi = m2;
+            }
+        }
+        return -rect_depth(a + d * (0.5 * (lo + hi)), min, max).max(0.0);
+    }
+    // Apart: the closest pair involves a segment end or a rectangle corner.
+    let corners = [min, Vec2::new(max.x, min.y), max, Vec2::new(min.x, max.y)];
+    let mut best = point_rect_distance(a, min, max).min(point_rect_distance(b, min, max));
+    for c in corners {
+        best = best.min(segment_closest_to_origin(a - c, b - c).norm());
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closest_point_on_segment() {
+        let c = segment_closest_to_origin(Vec2::new(-1.0, 2.0), Vec2::new(1.0, 2.0));
+        assert!((c - Vec2::new(0.0, 2.0)).norm() < 1e-12);
+        let c = segment_closest_to_origin(Vec2::new(1.0, 1.0), Vec2::new(2.0, 3.0));
+        assert!((c - Vec2::new(1.0, 1.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn rect_distance_apart_touching_and_through() {
+        let (min, max) = (Vec2::new(0.0, 0.0), Vec2::new(2.0, 2.0));
+        let d = segment_rect_signed_distance(Vec2::new(-1.0, 3.0), Vec2::new(3.0, 3.0), min, max);
+        assert!((d - 1.0).abs() < 1e-12);
+        // A diagonal passing a corner.
+        let d = segment_rect_signed_distance(Vec2::new(3.0, 2.0), Vec2::new(2.0, 3.0), min, max);
+        assert!((d - 0.5f64.sqrt()).abs() < 1e-9);
+        // Straight through the middle: depth 1 at the center.
+        let d = segment_rect_signed_distance(Vec2::new(-1.0, 1.0), Vec2::new(3.0, 1.0), min, max);
+        assert!((d + 1.0).abs() < 1e-6, "{d}");
+    }
+}
