@@ -35,7 +35,7 @@ const BATCH: usize = 1000;
 
 fn targets() -> Vec<RadioTarget> {
     (0..DRONES)
-        .map(|i| RadioTarget::new(80, DataRate::R2M, [0xE7, 0xE7, 0xE7, 0xE7, i]))
+        .map(|i| RadioTarget::new(80, DataRate::Rate2M, [0xE7, 0xE7, 0xE7, 0xE7, i]))
         .collect()
 }
 

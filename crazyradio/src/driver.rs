@@ -15,7 +15,7 @@ use thiserror::Error;
 use crate::link::{
     AckPayload, BROADCAST_ADDRESS, DataRate, MAX_RADIO_PAYLOAD, RadioTarget, RawAck, Transceiver,
 };
-use crate::usb::{DongleSelector, RusbDevice, UsbDevice};
+use crate::usb::{Dongle, RusbDevice, UsbDevice};
 
 /// bmRequestType of every configuration request: host to device, vendor, device.
 pub const REQUEST_TYPE_OUT: u8 = 0x40;
@@ -184,7 +184,7 @@ struct Settings {
 /// The power-up settings the firmware documents, which [`Crazyradio::new`] writes.
 const DEFAULTS: Settings = Settings {
     channel: 2,
-    rate: DataRate::R2M,
+    rate: DataRate::Rate2M,
     address: [0xE7; 5],
     ack_enabled: true,
     arc: 3,
@@ -200,7 +200,7 @@ pub struct Crazyradio<D> {
 
 impl Crazyradio<RusbDevice> {
     /// Finds and opens a real dongle.
-    pub fn open(selector: &DongleSelector) -> Result<Self, RadioError> {
+    pub fn open(selector: &Dongle) -> Result<Self, RadioError> {
         Self::new(crate::usb::open(selector)?)
     }
 }
@@ -230,7 +230,7 @@ impl<D: UsbDevice> Crazyradio<D> {
             timeout,
             settings: DEFAULTS,
         };
-        radio.vendor(request::SET_DATA_RATE, DEFAULTS.rate.code(), &[])?;
+        radio.vendor(request::SET_DATA_RATE, DEFAULTS.rate.vendor_value(), &[])?;
         radio.vendor(request::SET_RADIO_CHANNEL, u16::from(DEFAULTS.channel), &[])?;
         radio.vendor(request::SET_CONT_CARRIER, 0, &[])?;
         radio.vendor(request::SET_RADIO_ADDRESS, 0, &DEFAULTS.address)?;
@@ -291,7 +291,7 @@ impl<D: UsbDevice> Crazyradio<D> {
     }
 
     pub fn set_data_rate(&mut self, rate: DataRate) -> Result<(), RadioError> {
-        if rate == DataRate::R250K && self.version.is_crazyradio_2() {
+        if rate == DataRate::Rate250K && self.version.is_crazyradio_2() {
             return Err(RadioError::InvalidArgument {
                 what: "data rate",
                 value: rate.to_string(),
@@ -299,7 +299,7 @@ impl<D: UsbDevice> Crazyradio<D> {
             });
         }
         if rate != self.settings.rate {
-            self.vendor(request::SET_DATA_RATE, rate.code(), &[])?;
+            self.vendor(request::SET_DATA_RATE, rate.vendor_value(), &[])?;
             self.settings.rate = rate;
         }
         Ok(())

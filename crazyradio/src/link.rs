@@ -30,33 +30,11 @@ pub const BROADCAST_ADDRESS: [u8; 5] = [0xFF, 0xE7, 0xE7, 0xE7, 0xE7];
 /// The most bytes one radio packet (or one ack payload) carries.
 pub const MAX_RADIO_PAYLOAD: usize = 32;
 
-/// Radio data rate (the wValue of the dongle's SET_DATA_RATE request).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum DataRate {
-    R250K = 0,
-    R1M = 1,
-    R2M = 2,
-}
+/// The data rate type is the radio URI's, so that a URI's parts feed a target directly.
+pub use crate::uri::DataRate;
 
-impl DataRate {
-    pub const ALL: [DataRate; 3] = [DataRate::R250K, DataRate::R1M, DataRate::R2M];
-
-    /// The wValue of SET_DATA_RATE.
-    pub fn code(self) -> u16 {
-        self as u16
-    }
-}
-
-impl fmt::Display for DataRate {
-    /// As written in a radio URI: `250K`, `1M`, `2M`.
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            DataRate::R250K => "250K",
-            DataRate::R1M => "1M",
-            DataRate::R2M => "2M",
-        })
-    }
-}
+/// Every data rate, in scan order.
+pub const DATA_RATES: [DataRate; 3] = [DataRate::Rate250K, DataRate::Rate1M, DataRate::Rate2M];
 
 /// Where a radio packet goes: channel (0..=125), data rate and 5-byte address (in the order
 /// written in a URI, which is the order the dongle takes them).
@@ -246,6 +224,16 @@ impl Target {
         Self {
             radio,
             safelink: false,
+        }
+    }
+}
+
+impl From<&crate::uri::RadioUri> for Target {
+    /// The URI's channel, rate and address; safelink on unless the URI says `safelink=0`.
+    fn from(uri: &crate::uri::RadioUri) -> Self {
+        Self {
+            radio: RadioTarget::new(uri.channel, uri.rate, uri.address),
+            safelink: uri.safelink.unwrap_or(true),
         }
     }
 }

@@ -134,19 +134,14 @@ pub struct DongleInfo {
     pub bootloader: bool,
 }
 
-/// Which dongle to open: by position, as cflib's `radio://0/…`, or by serial number.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum DongleSelector {
-    Index(usize),
-    Serial(String),
-}
+/// Which dongle to open: by position, as cflib's `radio://0/…`, or by serial number (the
+/// radio URI's dongle part).
+pub use crate::uri::Dongle;
 
-impl std::fmt::Display for DongleSelector {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            DongleSelector::Index(i) => write!(f, "#{i}"),
-            DongleSelector::Serial(s) => write!(f, "with serial {s}"),
-        }
+fn describe(dongle: &Dongle) -> String {
+    match dongle {
+        Dongle::Index(i) => format!("#{i}"),
+        Dongle::Serial(s) => format!("with serial {s}"),
     }
 }
 
@@ -214,7 +209,7 @@ pub fn list_dongles() -> Result<Vec<DongleInfo>, RadioError> {
 
 /// Opens the selected Crazyradio (not yet configured: [`crate::driver::Crazyradio::new`]
 /// checks the firmware and sets it up).
-pub fn open(selector: &DongleSelector) -> Result<RusbDevice, RadioError> {
+pub fn open(selector: &Dongle) -> Result<RusbDevice, RadioError> {
     let devices = rusb::devices().map_err(|source| RadioError::Usb {
         op: "listing USB devices",
         source,
@@ -229,7 +224,7 @@ pub fn open(selector: &DongleSelector) -> Result<RusbDevice, RadioError> {
         }
         let index = count;
         count += 1;
-        if *selector == DongleSelector::Index(index) {
+        if matches!(selector, Dongle::Index(i) if usize::try_from(*i) == Ok(index)) {
             let handle = device.open().map_err(|source| RadioError::Usb {
                 op: "opening the Crazyradio",
                 source,
@@ -241,7 +236,7 @@ pub fn open(selector: &DongleSelector) -> Result<RusbDevice, RadioError> {
                 serial,
             });
         }
-        if let DongleSelector::Serial(wanted) = selector {
+        if let Dongle::Serial(wanted) = selector {
             // A dongle we cannot open cannot be the one asked for by serial; keep looking.
             let Ok(handle) = device.open() else { continue };
             let serial = read_serial(&handle, &descriptor);
@@ -261,7 +256,7 @@ pub fn open(selector: &DongleSelector) -> Result<RusbDevice, RadioError> {
         Err(RadioError::NotFound)
     } else {
         Err(RadioError::NoSuchDongle {
-            selector: selector.to_string(),
+            selector: describe(selector),
             attached: count,
         })
     }

@@ -14,7 +14,7 @@ use crazyradio::sim_link::{AckingPeer, SimConfig, SimLink, SimRadio};
 use link_peers::TestCrazyflie;
 
 fn drone(last: u8) -> RadioTarget {
-    RadioTarget::new(80, DataRate::R2M, [0xE7, 0xE7, 0xE7, 0xE7, last])
+    RadioTarget::new(80, DataRate::Rate2M, [0xE7, 0xE7, 0xE7, 0xE7, last])
 }
 
 fn setpoint(i: u32) -> Packet {
@@ -141,7 +141,7 @@ async fn link_trait_over_the_simulation() {
         radio.add_peer(drone(i), Box::new(cf));
     }
     // A drone on another channel must not hear the broadcast.
-    let elsewhere = RadioTarget::new(20, DataRate::R2M, [0xE7, 0xE7, 0xE7, 0xE7, 9]);
+    let elsewhere = RadioTarget::new(20, DataRate::Rate2M, [0xE7, 0xE7, 0xE7, 0xE7, 9]);
     let far = TestCrazyflie::new();
     let far_record = far.record.clone();
     radio.add_peer(elsewhere, Box::new(far));
@@ -155,7 +155,7 @@ async fn link_trait_over_the_simulation() {
     }
     let group = BroadcastGroup {
         channel: 80,
-        rate: DataRate::R2M,
+        rate: DataRate::Rate2M,
     };
     let poses = Packet::new(6, 2, &[1, 2, 3]).unwrap();
     link.broadcast(group, vec![poses.clone(), poses.clone()])
@@ -209,4 +209,17 @@ async fn an_absent_drone_is_a_typed_error() {
         Err(LinkError::NoAck { attempts, .. }) => assert_eq!(attempts, 3),
         other => panic!("expected NoAck, got {other:?}"),
     }
+}
+
+#[test]
+fn a_radio_uri_names_a_target() {
+    let uri: crazyradio::uri::RadioUri = "radio://0/80/2M/E7E7E7E705".parse().unwrap();
+    let target = Target::from(&uri);
+    assert_eq!(target.radio, drone(5));
+    assert!(target.safelink);
+    assert_eq!(target.radio.to_string(), "80/2M/E7E7E7E705");
+    let uri: crazyradio::uri::RadioUri = "radio://0/80/1M/E7E7E7E705?safelink=0".parse().unwrap();
+    let target = Target::from(&uri);
+    assert!(!target.safelink);
+    assert_eq!(target.radio.rate, DataRate::Rate1M);
 }

@@ -12,7 +12,7 @@ use usb_fake::{ScriptedUsb, ack, open_sequence, out, set_address, vendor};
 
 const CF: RadioTarget = RadioTarget {
     channel: 80,
-    rate: DataRate::R2M,
+    rate: DataRate::Rate2M,
     address: [0xE7, 0xE7, 0xE7, 0xE7, 0x05],
 };
 
@@ -83,8 +83,8 @@ async fn broadcasts_and_batches_over_usb() {
     // Two packed-pose packets of 1 + 22 bytes go out in one 46-byte transfer.
     let poses = Packet::new(6, 1, &[9; 22]).unwrap();
     let both: Vec<u8> = [poses.to_bytes(), poses.to_bytes()].concat();
-    let a = RadioTarget::new(80, DataRate::R2M, [0xE7, 0xE7, 0xE7, 0xE7, 1]);
-    let b = RadioTarget::new(80, DataRate::R2M, [0xE7, 0xE7, 0xE7, 0xE7, 2]);
+    let a = RadioTarget::new(80, DataRate::Rate2M, [0xE7, 0xE7, 0xE7, 0xE7, 1]);
+    let b = RadioTarget::new(80, DataRate::Rate2M, [0xE7, 0xE7, 0xE7, 0xE7, 2]);
     usb.then([
         vendor(0x01, 80),
         set_address([0xFF, 0xE7, 0xE7, 0xE7, 0xE7]),
@@ -106,7 +106,7 @@ async fn broadcasts_and_batches_over_usb() {
     let link = RadioLink::spawn(radio, LinkConfig::default(), "radio-test").unwrap();
     let group = BroadcastGroup {
         channel: 80,
-        rate: DataRate::R2M,
+        rate: DataRate::Rate2M,
     };
     link.broadcast(group, vec![poses.clone(), poses])
         .await

@@ -12,7 +12,7 @@ use link_peers::TestCrazyflie;
 
 const AT: RadioTarget = RadioTarget {
     channel: 80,
-    rate: DataRate::R2M,
+    rate: DataRate::Rate2M,
     address: [0xE7, 0xE7, 0xE7, 0xE7, 0x01],
 };
 

@@ -48,7 +48,7 @@ fn firmware_older_than_0_5_is_refused_before_any_transfer() {
 #[test]
 fn send_decodes_status_and_payload() {
     let (mut radio, usb) = opened(PA);
-    let to = drone(80, DataRate::R2M, 0x05);
+    let to = drone(80, DataRate::Rate2M, 0x05);
     usb.then([
         vendor(0x01, 80),
         set_address([0xE7, 0xE7, 0xE7, 0xE7, 0x05]),
@@ -67,7 +67,7 @@ fn send_decodes_status_and_payload() {
 #[test]
 fn lost_packet_reads_as_arc_retries() {
     let (mut radio, usb) = opened(PA);
-    let to = drone(2, DataRate::R2M, 0xE7);
+    let to = drone(2, DataRate::Rate2M, 0xE7);
     usb.then([out(&[0xFF]), ack(&[0x00])]);
     let reply = radio.send_packet(&to, &[0xFF]).unwrap();
     assert!(!reply.received);
@@ -79,9 +79,9 @@ fn lost_packet_reads_as_arc_retries() {
 #[test]
 fn only_changed_settings_are_rewritten_between_drones() {
     let (mut radio, usb) = opened(PA);
-    let a = drone(80, DataRate::R2M, 0x01);
-    let b = drone(80, DataRate::R2M, 0x02);
-    let c = drone(40, DataRate::R1M, 0x02);
+    let a = drone(80, DataRate::Rate2M, 0x01);
+    let b = drone(80, DataRate::Rate2M, 0x02);
+    let c = drone(40, DataRate::Rate1M, 0x02);
     usb.then([
         vendor(0x01, 80),
         set_address(a.address),
@@ -109,7 +109,7 @@ fn only_changed_settings_are_rewritten_between_drones() {
 #[test]
 fn no_ack_mode_sends_and_never_reads() {
     let (mut radio, usb) = opened(PA);
-    let to = drone(2, DataRate::R2M, 0xE7);
+    let to = drone(2, DataRate::Rate2M, 0xE7);
     usb.then([
         vendor(0x10, 0),
         out(&[0x30, 9]),
@@ -150,14 +150,16 @@ fn broadcast_goes_to_ff_e7_e7_e7_e7_without_ack() {
         vendor(0x10, 0),
         out(&[0x62, 1, 2]),
     ]);
-    radio.broadcast(80, DataRate::R2M, &[0x62, 1, 2]).unwrap();
+    radio
+        .broadcast(80, DataRate::Rate2M, &[0x62, 1, 2])
+        .unwrap();
     usb.finish();
 }
 
 #[test]
 fn equal_long_pairs_share_one_transfer() {
     let (mut radio, usb) = opened(PA);
-    let to = RadioTarget::broadcast(2, DataRate::R2M);
+    let to = RadioTarget::broadcast(2, DataRate::Rate2M);
     let a = [0xA0u8; 20];
     let b = [0xB0u8; 20];
     let short = [0xC0u8; 16];
@@ -185,7 +187,7 @@ fn equal_long_pairs_share_one_transfer() {
 fn bad_arguments_are_rejected_without_usb_traffic() {
     let (mut radio, usb) = opened(PA);
     assert!(matches!(
-        radio.send_packet(&drone(126, DataRate::R2M, 1), &[0xFF]),
+        radio.send_packet(&drone(126, DataRate::Rate2M, 1), &[0xFF]),
         Err(RadioError::InvalidArgument {
             what: "radio channel",
             ..
@@ -193,18 +195,18 @@ fn bad_arguments_are_rejected_without_usb_traffic() {
     ));
     assert!(
         radio
-            .send_packet(&drone(2, DataRate::R2M, 0xE7), &[])
+            .send_packet(&drone(2, DataRate::Rate2M, 0xE7), &[])
             .is_err()
     );
     assert!(
         radio
-            .send_packet(&drone(2, DataRate::R2M, 0xE7), &[0; 33])
+            .send_packet(&drone(2, DataRate::Rate2M, 0xE7), &[0; 33])
             .is_err()
     );
     assert!(radio.set_arc(16).is_err());
     assert!(
         radio
-            .send_many_no_ack(&drone(2, DataRate::R2M, 0xE7), &[&[1], &[0; 33]])
+            .send_many_no_ack(&drone(2, DataRate::Rate2M, 0xE7), &[&[1], &[0; 33]])
             .is_err()
     );
     usb.finish();
@@ -215,13 +217,13 @@ fn bad_arguments_are_rejected_without_usb_traffic() {
 fn crazyradio_2_limits_channel_and_rate() {
     let (mut radio, usb) = opened(CR2);
     let err = radio
-        .send_packet(&drone(101, DataRate::R2M, 1), &[0xFF])
+        .send_packet(&drone(101, DataRate::Rate2M, 1), &[0xFF])
         .unwrap_err();
     assert!(err.to_string().contains("Crazyradio 2.0"), "{err}");
-    assert!(radio.set_data_rate(DataRate::R250K).is_err());
+    assert!(radio.set_data_rate(DataRate::Rate250K).is_err());
     usb.then([vendor(0x01, 100), out(&[0xFF]), ack(&[0x01])]);
     radio
-        .send_packet(&drone(100, DataRate::R2M, 0xE7), &[0xFF])
+        .send_packet(&drone(100, DataRate::Rate2M, 0xE7), &[0xFF])
         .unwrap();
     usb.finish();
 }
@@ -243,7 +245,7 @@ fn power_arc_ard_requests() {
     radio.set_ard(Ard::Delay(Duration::from_millis(1))).unwrap();
     // A lost packet now reports the new ARC.
     let lost = radio
-        .send_packet(&drone(2, DataRate::R2M, 0xE7), &[0xFF])
+        .send_packet(&drone(2, DataRate::Rate2M, 0xE7), &[0xFF])
         .unwrap();
     assert_eq!(lost.retries, 10);
     usb.finish();
@@ -254,7 +256,7 @@ fn usb_errors_surface_typed() {
     let (mut radio, usb) = opened(PA);
     usb.then([Step::BulkOutFails(rusb::Error::NoDevice)]);
     let err = radio
-        .send_packet(&drone(2, DataRate::R2M, 0xE7), &[0xFF])
+        .send_packet(&drone(2, DataRate::Rate2M, 0xE7), &[0xFF])
         .unwrap_err();
     assert!(matches!(
         err,
@@ -271,7 +273,7 @@ fn empty_in_transfer_is_a_protocol_error() {
     let (mut radio, usb) = opened(PA);
     usb.then([out(&[0xFF]), ack(&[])]);
     let err = radio
-        .send_packet(&drone(2, DataRate::R2M, 0xE7), &[0xFF])
+        .send_packet(&drone(2, DataRate::Rate2M, 0xE7), &[0xFF])
         .unwrap_err();
     assert!(matches!(err, RadioError::EmptyStatus));
     usb.finish();
@@ -284,7 +286,7 @@ fn timeouts_are_passed_through() {
     let mut radio = Crazyradio::with_timeout(usb.clone(), timeout).unwrap();
     usb.then([out(&[0xFF]), ack(&[0x01])]);
     radio
-        .send_packet(&drone(2, DataRate::R2M, 0xE7), &[0xFF])
+        .send_packet(&drone(2, DataRate::Rate2M, 0xE7), &[0xFF])
         .unwrap();
     usb.finish();
 }
@@ -309,7 +311,9 @@ fn scan_uses_arc_1_and_restores_it() {
         ack(&[0x01]),
         vendor(0x06, 3),
     ]);
-    let found = radio.scan(DataRate::R2M, address, 0..=3, &[0xFF]).unwrap();
+    let found = radio
+        .scan(DataRate::Rate2M, address, 0..=3, &[0xFF])
+        .unwrap();
     assert_eq!(found, vec![1, 3]);
     assert_eq!(radio.arc(), 3);
     usb.finish();
