@@ -16,6 +16,10 @@ struct Cli {
 enum Command {
     /// Plan a scenario: search, reallocation, corridors; print a summary, write JSON / SVG.
     Plan(formation_gs::cli::plan::PlanArgs),
+    /// Motion capture: `mocap listen` connects to Motive and prints (and records) what it sends.
+    Mocap(formation_gs::cli::mocap::MocapArgs),
+    /// A stand-in Motive: stream a recording (--replay FILE.mcap) or simulated poses as NatNet.
+    NatnetServe(formation_gs::cli::mocap::NatnetServeArgs),
 }
 
 fn main() -> ExitCode {
@@ -29,6 +33,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<ExitCode> = match cli.command {
         Command::Plan(args) => formation_gs::cli::plan::run(args),
+        Command::Mocap(args) => formation_gs::cli::mocap::run_mocap(args),
+        Command::NatnetServe(args) => formation_gs::cli::mocap::run_natnet_serve(args),
     };
     match result {
         Ok(code) => code,

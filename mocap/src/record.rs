@@ -455,12 +455,29 @@ impl<W: Write + Seek> MocapRecorder<W> {
     }
 }
 
-/// Every `/mocap/frames` frame of an MCAP file's bytes, in file order.
+/// Every `/mocap/frames` frame of an MCAP file's bytes, in file order; any damage is an error.
 pub fn read_frames(bytes: &[u8]) -> Result<Vec<MocapFrame>, RecordError> {
+    match read_frames_partial(bytes) {
+        (_, Some(e)) => Err(e),
+        (frames, None) if frames.is_empty() => Err(RecordError::NoFrames),
+        (frames, None) => Ok(frames),
+    }
+}
+
+/// The frames of an MCAP file up to the first damage, and the damage if any: what a
+/// recording cut short by a crash still holds (every complete chunk).
+pub fn read_frames_partial(bytes: &[u8]) -> (Vec<MocapFrame>, Option<RecordError>) {
     let mut names = HashMap::new();
     let mut frames = Vec::new();
-    for (index, message) in mcap::MessageStream::new(bytes)?.enumerate() {
-        let message = message?;
+    let stream = match mcap::MessageStream::new(bytes) {
+        Ok(s) => s,
+        Err(e) => return (frames, Some(e.into())),
+    };
+    for (index, message) in stream.enumerate() {
+        let message = match message {
+            Ok(m) => m,
+            Err(e) => return (frames, Some(e.into())),
+        };
         let is_frame = message.channel.topic == FRAMES_TOPIC
             && message
                 .channel
@@ -470,27 +487,30 @@ pub fn read_frames(bytes: &[u8]) -> Result<Vec<MocapFrame>, RecordError> {
         if !is_frame {
             continue;
         }
-        let frame =
-            decode_frame(&message.data, &mut names).map_err(|source| RecordError::BadFrame {
-                index,
-                log_time: message.log_time,
-                source,
-            })?;
-        frames.push(frame);
+        match decode_frame(&message.data, &mut names) {
+            Ok(frame) => frames.push(frame),
+            Err(source) => {
+                let e = RecordError::BadFrame {
+                    index,
+                    log_time: message.log_time,
+                    source,
+                };
+                return (frames, Some(e));
+            }
+        }
     }
-    if frames.is_empty() {
-        return Err(RecordError::NoFrames);
-    }
-    Ok(frames)
+    (frames, None)
 }
 
-/// [`read_frames`] of a file.
-pub fn read_frames_from_file(path: &Path) -> Result<Vec<MocapFrame>, RecordError> {
+/// [`read_frames_partial`] of a file; only an unreadable file is an error here.
+pub fn read_frames_from_file(
+    path: &Path,
+) -> Result<(Vec<MocapFrame>, Option<RecordError>), RecordError> {
     let bytes = std::fs::read(path).map_err(|source| RecordError::Io {
         path: path.to_owned(),
         source,
     })?;
-    read_frames(&bytes)
+    Ok(read_frames_partial(&bytes))
 }
 
 #[cfg(test)]

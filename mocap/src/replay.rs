@@ -113,13 +113,26 @@ pub struct ReplaySource {
 }
 
 impl ReplaySource {
-    /// Opens a recording file.
+    /// Opens a recording file. A file cut short (a crash while recording) replays up to
+    /// its damage, with a warning; one with no readable frame is an error.
     pub fn open(
         path: &Path,
         speed: ReplaySpeed,
         clock: Arc<dyn Clock>,
     ) -> Result<Self, ReplayError> {
-        let frames = record::read_frames_from_file(path)?;
+        let frames = match record::read_frames_from_file(path)? {
+            (frames, None) if !frames.is_empty() => frames,
+            (frames, Some(damage)) if !frames.is_empty() => {
+                tracing::warn!(
+                    "{}: replaying the {} frames before the damage: {damage}",
+                    path.display(),
+                    frames.len()
+                );
+                frames
+            }
+            (_, Some(damage)) => return Err(damage.into()),
+            (_, None) => return Err(RecordError::NoFrames.into()),
+        };
         Ok(Self::from_frames(
             frames,
             speed,

@@ -186,6 +186,11 @@ impl NatNetServer {
         self.stats.borrow().clone()
     }
 
+    /// A live view of the stats that outlives [`NatNetServer::wait`]'s move of the server.
+    pub fn stats_receiver(&self) -> watch::Receiver<ServerStats> {
+        self.stats.clone()
+    }
+
     /// Runs until the source ends (or fails).
     pub async fn wait(mut self) -> Result<ServerStats, ServerError> {
         let result = (&mut self.task).await;

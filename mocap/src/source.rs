@@ -241,6 +241,32 @@ impl SimulatedSource {
     }
 }
 
+impl SimulatedSource {
+    /// Makes body `id` lose tracking for `duration` seconds out of every `period` (starting
+    /// at `period − duration`), as an occluded drone does: its frames carry it as invalid,
+    /// at the origin, the way a lost body must never be used.
+    pub fn with_occlusion(mut self, id: i32, period: f64, duration: f64) -> Self {
+        let mut inner = std::mem::replace(&mut self.generator, Box::new(|_| Vec::new()));
+        self.generator = Box::new(move |t: f64| {
+            let mut bodies = inner(t);
+            let phase = if period > 0.0 {
+                t.rem_euclid(period)
+            } else {
+                0.0
+            };
+            if phase >= period - duration {
+                for b in bodies.iter_mut().filter(|b| b.id == id) {
+                    b.tracking_valid = false;
+                    b.position = Vec3::default();
+                    b.orientation = Quat::IDENTITY;
+                }
+            }
+            bodies
+        });
+        self
+    }
+}
+
 impl PoseSource for SimulatedSource {
     fn next_frame(&mut self) -> BoxFuture<'_, Result<Option<MocapFrame>, SourceError>> {
         Box::pin(async move {
@@ -398,6 +424,22 @@ mod tests {
         // Frame 5 is due 40 ms after frame 1.
         assert_eq!(clock.now(), Duration::from_millis(40));
         assert_eq!(clock.unix_time_ns(), 1_000 + 40_000_000);
+    }
+
+    #[tokio::test]
+    async fn occlusion_marks_the_body_invalid_part_of_the_time() {
+        let clock = VirtualClock::new(0);
+        let mut source = SimulatedSource::hover_circle(2, 10.0, clock).with_occlusion(2, 1.0, 0.3);
+        let mut invalid = Vec::new();
+        for _ in 0..20 {
+            let frame = source.next_frame().await.unwrap().unwrap();
+            assert!(frame.body(1).unwrap().tracking_valid);
+            if !frame.body(2).unwrap().tracking_valid {
+                invalid.push(frame.frame_number);
+            }
+        }
+        // t = 0.7, 0.8, 0.9 s and 1.7, 1.8, 1.9 s: frames 8-10 and 18-20.
+        assert_eq!(invalid, vec![8, 9, 10, 18, 19, 20]);
     }
 
     #[tokio::test]
