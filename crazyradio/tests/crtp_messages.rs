@@ -49,6 +49,8 @@ fn packed_pose_layout_matches_the_firmware_struct() {
     expected.extend((3u32 << 30).to_le_bytes());
     assert_eq!(bytes(&msg), expected);
     assert_eq!(expected.len(), 1 + 1 + 2 * 11);
+    assert!(msg.is_broadcast());
+    assert!(!Uplink::Setpoint(Setpoint::Stop).is_broadcast());
 }
 
 #[test]

@@ -115,6 +115,16 @@ pub enum Uplink {
 }
 
 impl Uplink {
+    /// Whether this message is meant for every Crazyflie on the channel at once (the packed
+    /// pose and position broadcasts, which each drone filters by its id): send it to the
+    /// broadcast address, unacknowledged.
+    pub fn is_broadcast(&self) -> bool {
+        matches!(
+            self,
+            Uplink::Localization(Localization::PackedPoses(_) | Localization::PackedPositions(_))
+        )
+    }
+
     pub fn encode(&self) -> Result<Packet, CrtpError> {
         match self {
             Uplink::Setpoint(s) => s.encode(),
