@@ -31,7 +31,7 @@ pub struct FullState {
     pub velocity: [f64; 3],
     /// m/s²; ±32.767 m/s² on the wire.
     pub acceleration: [f64; 3],
-    /// Sent compressed to 32 bits (about 0.1° resolution).
+    /// Sent compressed to 32 bits ("smallest three"; worst-case rotation error under 5 mrad).
     pub orientation: Quaternion,
     /// Roll, pitch, yaw rates in rad/s; milliradians/s in an i16 on the wire (±32.767 rad/s),
     /// as the firmware reads them (cflib 0.1.34 sends deg/s × 1000 here instead).
