@@ -439,11 +439,11 @@ fn unknown_dataset_is_skipped_by_its_4_1_size() {
     payload.extend_from_slice(&3i32.to_le_bytes());
     let unknown: Vec<u8> = (0..37u8).map(|i| i.wrapping_mul(97)).collect();
     for (kind, body) in [
-        (1, rb_body("cf1", 1)),
+        (1i32, rb_body("cf1", 1)),
         (77, unknown.clone()),
         (1, rb_body("cf2", 2)),
     ] {
-        payload.extend_from_slice(&(kind as i32).to_le_bytes());
+        payload.extend_from_slice(&kind.to_le_bytes());
         payload.extend_from_slice(&(body.len() as i32).to_le_bytes());
         payload.extend_from_slice(&body);
     }

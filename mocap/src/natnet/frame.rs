@@ -125,6 +125,28 @@ impl RigidBody<'_> {
 
 impl<'a> Item<'a> for RigidBody<'a> {
     const MIN_SIZE: usize = 36;
+    const WHAT: &'static str = "rigid bodies";
+    fn fixed_size(v: Version) -> Option<usize> {
+        (!v.has_rigid_body_markers()).then_some(32 + 4 + if v.has_params() { 2 } else { 0 })
+    }
+    /// The per-frame hot path: one length check, then plain loads (3.0+ layout only, the
+    /// only one with a fixed size).
+    fn parse_fixed(c: &'a [u8], v: Version) -> Option<Self> {
+        if c.len() < 36 {
+            return None;
+        }
+        Some(RigidBody {
+            id: i32::from_le_bytes(le4(c, 0)),
+            position: [f32_at(c, 4), f32_at(c, 8), f32_at(c, 12)],
+            orientation: [f32_at(c, 16), f32_at(c, 20), f32_at(c, 24), f32_at(c, 28)],
+            markers: RigidBodyMarkers::default(),
+            mean_error: f32_at(c, 32),
+            params: v.has_params().then(|| {
+                let b = c.get(36..38).unwrap_or(&[0, 0]);
+                i16::from_le_bytes([b[0], b[1]])
+            }),
+        })
+    }
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         let id = r.i32("rigid body id")?;
         let position = r.vec3("rigid body position")?;
@@ -149,6 +171,20 @@ impl<'a> Item<'a> for RigidBody<'a> {
             params,
         })
     }
+}
+
+/// Four bytes at `off`, zeros past the end (callers check the length first, which lets the
+/// compiler drop the per-field checks).
+fn le4(c: &[u8], off: usize) -> [u8; 4] {
+    let mut b = [0; 4];
+    if let Some(s) = c.get(off..off + 4) {
+        b.copy_from_slice(s);
+    }
+    b
+}
+
+fn f32_at(c: &[u8], off: usize) -> f32 {
+    f32::from_le_bytes(le4(c, off))
 }
 
 /// The markers a pre-3.0 rigid body carries: positions, then ids, then sizes, as three
@@ -214,6 +250,7 @@ pub struct MarkerSet<'a> {
 
 impl<'a> Item<'a> for MarkerSet<'a> {
     const MIN_SIZE: usize = 5;
+    const WHAT: &'static str = "marker sets";
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         let name = r.cstr("marker set name")?;
         let markers = List::read_counted(r, v, "marker set marker count")?;
@@ -230,6 +267,7 @@ pub struct Skeleton<'a> {
 
 impl<'a> Item<'a> for Skeleton<'a> {
     const MIN_SIZE: usize = 8;
+    const WHAT: &'static str = "skeletons";
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         let id = r.i32("skeleton id")?;
         let rigid_bodies = List::read_counted(r, v, "skeleton rigid body count")?;
@@ -247,6 +285,7 @@ pub struct Asset<'a> {
 
 impl<'a> Item<'a> for Asset<'a> {
     const MIN_SIZE: usize = 12;
+    const WHAT: &'static str = "assets";
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         let id = r.i32("asset id")?;
         let rigid_bodies = List::read_counted(r, v, "asset rigid body count")?;
@@ -271,6 +310,10 @@ pub struct AssetRigidBody {
 
 impl<'a> Item<'a> for AssetRigidBody {
     const MIN_SIZE: usize = 38;
+    const WHAT: &'static str = "asset rigid bodies";
+    fn fixed_size(_: Version) -> Option<usize> {
+        Some(38)
+    }
     fn read(r: &mut Reader<'a>, _: Version) -> Result<Self> {
         Ok(AssetRigidBody {
             id: r.i32("asset rigid body id")?,
@@ -294,6 +337,10 @@ pub struct AssetMarker {
 
 impl<'a> Item<'a> for AssetMarker {
     const MIN_SIZE: usize = 26;
+    const WHAT: &'static str = "asset markers";
+    fn fixed_size(_: Version) -> Option<usize> {
+        Some(26)
+    }
     fn read(r: &mut Reader<'a>, _: Version) -> Result<Self> {
         Ok(AssetMarker {
             id: r.i32("asset marker id")?,
@@ -335,6 +382,10 @@ impl LabeledMarker {
 
 impl<'a> Item<'a> for LabeledMarker {
     const MIN_SIZE: usize = 20;
+    const WHAT: &'static str = "labeled markers";
+    fn fixed_size(v: Version) -> Option<usize> {
+        Some(20 + if v.has_params() { 2 } else { 0 } + if v.has_marker_residual() { 4 } else { 0 })
+    }
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         Ok(LabeledMarker {
             id: r.i32("labeled marker id")?,
@@ -363,6 +414,7 @@ pub struct Analog<'a> {
 
 impl<'a> Item<'a> for Analog<'a> {
     const MIN_SIZE: usize = 8;
+    const WHAT: &'static str = "analog devices";
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         let id = r.i32("analog device id")?;
         let channels = List::read_counted(r, v, "analog channel count")?;
@@ -378,6 +430,7 @@ pub struct AnalogChannel<'a> {
 
 impl<'a> Item<'a> for AnalogChannel<'a> {
     const MIN_SIZE: usize = 4;
+    const WHAT: &'static str = "analog channels";
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         Ok(AnalogChannel {
             samples: List::read_counted(r, v, "analog sample count")?,

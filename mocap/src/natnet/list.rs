@@ -16,7 +16,19 @@ pub trait Item<'a>: Sized {
     /// A lower bound on the item's wire size in any version, ≥ 1; it bounds how many items
     /// a hostile count can claim.
     const MIN_SIZE: usize;
+    /// Name of the item for errors about a whole run of fixed-size items.
+    const WHAT: &'static str;
     fn read(r: &mut Reader<'a>, version: Version) -> Result<Self>;
+    /// The item's exact wire size in `version`, if every item has the same size; lets a
+    /// list be validated by its length alone instead of item by item.
+    fn fixed_size(_version: Version) -> Option<usize> {
+        None
+    }
+    /// Decodes one item of a fixed-size run from exactly its bytes. The default goes through
+    /// [`Item::read`]; hot items override it with a check-once parse.
+    fn parse_fixed(chunk: &'a [u8], version: Version) -> Option<Self> {
+        Self::read(&mut Reader::validated(chunk), version).ok()
+    }
 }
 
 /// `len` items of type `T` packed in `bytes`.
@@ -50,8 +62,15 @@ impl<'a, T: Item<'a>> List<'a, T> {
     /// Reads `count` items, validating each; the list keeps the bytes they occupy.
     pub(crate) fn read_items(r: &mut Reader<'a>, count: usize, version: Version) -> Result<Self> {
         let start = r.mark();
-        for _ in 0..count {
-            T::read(r, version)?;
+        match T::fixed_size(version) {
+            // `count` was checked against the bytes left with MIN_SIZE ≥ 1, so this cannot
+            // overflow; checked anyway, as it costs nothing.
+            Some(size) => r.skip(count.saturating_mul(size), T::WHAT)?,
+            None => {
+                for _ in 0..count {
+                    T::read(r, version)?;
+                }
+            }
         }
         Ok(List {
             bytes: r.since(start),
@@ -86,6 +105,7 @@ impl<'a, T: Item<'a>> List<'a, T> {
             reader: Reader::validated(self.bytes),
             remaining: self.len,
             version: self.version,
+            fixed: T::fixed_size(self.version),
             _item: PhantomData,
         }
     }
@@ -142,6 +162,7 @@ pub struct ListIter<'a, T> {
     reader: Reader<'a>,
     remaining: usize,
     version: Version,
+    fixed: Option<usize>,
     _item: PhantomData<fn() -> T>,
 }
 
@@ -152,13 +173,21 @@ impl<'a, T: Item<'a>> Iterator for ListIter<'a, T> {
         if self.remaining == 0 {
             return None;
         }
-        match T::read(&mut self.reader, self.version) {
-            Ok(item) => {
+        let item = match self.fixed {
+            Some(size) => self
+                .reader
+                .bytes(size, T::WHAT)
+                .ok()
+                .and_then(|chunk| T::parse_fixed(chunk, self.version)),
+            None => T::read(&mut self.reader, self.version).ok(),
+        };
+        match item {
+            Some(item) => {
                 self.remaining -= 1;
                 Some(item)
             }
             // Unreachable for a validated region; stopping is the safe answer anyway.
-            Err(_) => {
+            None => {
                 self.remaining = 0;
                 None
             }
@@ -175,6 +204,10 @@ impl<'a, T: Item<'a>> ExactSizeIterator for ListIter<'a, T> {}
 /// Points (marker positions) are plain xyz triples.
 impl<'a> Item<'a> for [f32; 3] {
     const MIN_SIZE: usize = 12;
+    const WHAT: &'static str = "marker positions";
+    fn fixed_size(_: Version) -> Option<usize> {
+        Some(12)
+    }
     fn read(r: &mut Reader<'a>, _: Version) -> Result<Self> {
         r.vec3("marker position")
     }
@@ -182,6 +215,10 @@ impl<'a> Item<'a> for [f32; 3] {
 
 impl<'a> Item<'a> for f32 {
     const MIN_SIZE: usize = 4;
+    const WHAT: &'static str = "samples";
+    fn fixed_size(_: Version) -> Option<usize> {
+        Some(4)
+    }
     fn read(r: &mut Reader<'a>, _: Version) -> Result<Self> {
         r.f32("sample")
     }
@@ -189,6 +226,10 @@ impl<'a> Item<'a> for f32 {
 
 impl<'a> Item<'a> for i32 {
     const MIN_SIZE: usize = 4;
+    const WHAT: &'static str = "values";
+    fn fixed_size(_: Version) -> Option<usize> {
+        Some(4)
+    }
     fn read(r: &mut Reader<'a>, _: Version) -> Result<Self> {
         r.i32("value")
     }

@@ -123,6 +123,9 @@ impl Header {
 }
 
 /// One decoded NatNet packet, borrowing from the packet buffer.
+// FRAMEOFDATA makes this enum a few hundred bytes; boxing it would allocate for every frame,
+// which is what the borrowed design avoids. A `Message` lives on the stack for one packet.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum Message<'a> {
     Connect(Connect<'a>),

@@ -118,6 +118,7 @@ impl std::fmt::Debug for MarkerDescs<'_> {
 
 impl<'a> Item<'a> for Name<'a> {
     const MIN_SIZE: usize = 1;
+    const WHAT: &'static str = "names";
     fn read(r: &mut Reader<'a>, _: Version) -> Result<Self> {
         r.cstr("name")
     }
@@ -125,6 +126,7 @@ impl<'a> Item<'a> for Name<'a> {
 
 impl<'a> Item<'a> for RigidBodyDesc<'a> {
     const MIN_SIZE: usize = 21;
+    const WHAT: &'static str = "rigid body descriptions";
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         let name = r.cstr("rigid body name")?;
         let id = r.i32("rigid body id")?;
@@ -165,6 +167,7 @@ impl<'a> Item<'a> for RigidBodyDesc<'a> {
 
 impl<'a> Item<'a> for MarkerSetDesc<'a> {
     const MIN_SIZE: usize = 5;
+    const WHAT: &'static str = "marker set descriptions";
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         let name = r.cstr("marker set name")?;
         let marker_names = List::read_counted(r, v, "marker set marker count")?;
@@ -174,6 +177,7 @@ impl<'a> Item<'a> for MarkerSetDesc<'a> {
 
 impl<'a> Item<'a> for SkeletonDesc<'a> {
     const MIN_SIZE: usize = 9;
+    const WHAT: &'static str = "skeleton descriptions";
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         let name = r.cstr("skeleton name")?;
         let id = r.i32("skeleton id")?;
@@ -278,6 +282,7 @@ impl<'a> Dataset<'a> {
 
 impl<'a> Item<'a> for Dataset<'a> {
     const MIN_SIZE: usize = 5;
+    const WHAT: &'static str = "datasets";
     fn read(r: &mut Reader<'a>, v: Version) -> Result<Self> {
         Dataset::read_indexed(r, v, 0)
     }
