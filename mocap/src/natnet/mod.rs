@@ -11,8 +11,9 @@
 //! [`ServerInfo`], …) and writes whole packets for a chosen bitstream [`Version`], which is how
 //! the NatNet server in this crate emulates Motive.
 //!
-//! Wire facts: `/work/shared/protocols.md` §3 and the NatNet SDK's PacketClient.cpp; version
-//! gates are named once, on [`Version`].
+//! Wire facts: the project's protocol notes (protocols.md §3), checked against the NatNet
+//! SDK's PacketClient.cpp (2.6 … 4.x) and a 2.5-era decoder; version gates are named once, on
+//! [`Version`]. Real captures to test against are in `fixtures/natnet/`.
 
 mod error;
 mod frame;
