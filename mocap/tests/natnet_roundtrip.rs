@@ -653,3 +653,65 @@ fn encode_errors() {
     ));
     assert_eq!(p, [9, 9]);
 }
+
+/// Content a version cannot carry is left out by the encoder (never mis-encoded): a frame
+/// with everything encodes to a packet that decodes cleanly at every version, with exactly
+/// the parts that version has.
+#[test]
+fn out_of_version_content_is_dropped_cleanly() {
+    let body = owned::RigidBody {
+        id: 1,
+        position: [1.0, 2.0, 3.0],
+        orientation: [0.0, 0.0, 0.0, 1.0],
+        markers: vec![RigidBodyMarker::default(); 2],
+        mean_error: 0.5,
+        params: None,
+    };
+    let full = owned::FrameOfData {
+        frame_number: 7,
+        rigid_bodies: vec![body.clone()],
+        skeletons: vec![owned::Skeleton {
+            id: 2,
+            rigid_bodies: vec![body],
+        }],
+        assets: vec![owned::Asset::default()],
+        labeled_markers: vec![LabeledMarker {
+            params: Some(1),
+            residual: Some(0.25),
+            ..Default::default()
+        }],
+        force_plates: vec![owned::Analog::default()],
+        devices: vec![owned::Analog::default()],
+        latency: Some(0.004),
+        timestamp: Some(1.5),
+        ticks: Some(FrameTicks::default()),
+        precision_timestamp: Some(PrecisionTimestamp::default()),
+        params: Some(FrameParams(FrameParams::MODELS_CHANGED)),
+        ..Default::default()
+    };
+    for v in VERSIONS {
+        let mut p = Vec::new();
+        full.encode(v, &mut p).unwrap();
+        let f = natnet::FrameOfData::decode(&p, v).unwrap();
+        let rb = f.rigid_bodies.get(0).unwrap();
+        assert_eq!(
+            rb.markers.len(),
+            if v < Version::V3_0 { 2 } else { 0 },
+            "{v}"
+        );
+        assert!(rb.tracking_valid(), "{v}: params None is sent as tracked");
+        assert_eq!(rb.params.is_some(), v >= Version::V2_6, "{v}");
+        assert_eq!(f.skeletons.len(), 1, "{v}");
+        assert_eq!(f.assets.len(), usize::from(v >= Version::V4_1), "{v}");
+        assert_eq!(f.force_plates.len(), usize::from(v >= Version::V2_9), "{v}");
+        assert_eq!(f.devices.len(), usize::from(v >= Version::V2_11), "{v}");
+        let m = f.labeled_markers.get(0).unwrap();
+        assert_eq!(m.params.is_some(), v >= Version::V2_6, "{v}");
+        assert_eq!(m.residual.is_some(), v >= Version::V3_0, "{v}");
+        assert_eq!(f.latency.is_some(), v < Version::V3_0, "{v}");
+        assert_eq!(f.timestamp, (v >= Version::V2_6).then_some(1.5), "{v}");
+        assert_eq!(f.ticks.is_some(), v >= Version::V3_0, "{v}");
+        assert_eq!(f.precision_timestamp.is_some(), v >= Version::V4_1, "{v}");
+        assert_eq!(f.models_changed(), v >= Version::V2_6, "{v}");
+    }
+}
