@@ -693,50 +693,20 @@ impl Worker {
         if reset || frame.models_changed() {
             self.queue_empty(MessageId::RequestModelDef);
         }
-        let axis = self.config.up_axis;
-        let bodies = frame
-            .rigid_bodies
-            .iter()
-            .map(|b| {
-                let mut pose = RigidBodyPose {
-                    id: b.id,
-                    name: self.names.get(&b.id).cloned(),
-                    position: Vec3::new(
-                        f64::from(b.position[0]),
-                        f64::from(b.position[1]),
-                        f64::from(b.position[2]),
-                    ),
-                    orientation: Quat::new(
-                        f64::from(b.orientation[0]),
-                        f64::from(b.orientation[1]),
-                        f64::from(b.orientation[2]),
-                        f64::from(b.orientation[3]),
-                    ),
-                    tracking_valid: b.tracking_valid(),
-                    mean_error: Some(b.mean_error),
-                };
-                axis.body_to_world(&mut pose);
-                pose
-            })
-            .collect();
         let freq = self.clock_frequency;
-        let server_latency = match (frame.ticks, freq) {
-            (Some(t), Some(f)) => t.exposure_to_transmit(f),
-            _ => frame.latency.map(f64::from),
-        };
+        let out = to_mocap_frame(
+            frame,
+            &self.names,
+            self.config.up_axis,
+            freq,
+            received_unix_ns,
+        );
         let offset = self.status.borrow().clock_offset;
         // Exposure time on the server clock, moved onto ours with the echo offset.
         let latency = match (frame.ticks, freq, offset) {
             (Some(t), Some(f), Some(offset)) => natnet::ticks_to_seconds(t.camera_mid_exposure, f)
                 .map(|exposure| now.as_secs_f64() - (exposure - offset)),
             _ => None,
-        };
-        let out = MocapFrame {
-            frame_number: number,
-            source_timestamp: frame.timestamp,
-            received_unix_ns,
-            server_latency,
-            bodies,
         };
         let dropped = match self.tx.try_send(out) {
             Ok(()) => false,
@@ -762,6 +732,55 @@ impl Worker {
                 s.latency = Some(s.latency.map_or(l, |old| old + 0.05 * (l - old)));
             }
         });
+    }
+}
+
+/// Converts a decoded NatNet frame to the owned, world-frame [`MocapFrame`]: names from
+/// MODELDEF (`names`, by id), the up-axis conversion, validity, and the server-side latency
+/// (transmit − mid-exposure ticks from 3.0, the latency field before). What the client does
+/// to every frame; public so the conversion can be tested and benchmarked on its own.
+pub fn to_mocap_frame(
+    frame: &natnet::FrameOfData<'_>,
+    names: &HashMap<i32, Arc<str>>,
+    up_axis: UpAxis,
+    clock_frequency: Option<u64>,
+    received_unix_ns: u64,
+) -> MocapFrame {
+    let bodies = frame
+        .rigid_bodies
+        .iter()
+        .map(|b| {
+            let mut pose = RigidBodyPose {
+                id: b.id,
+                name: names.get(&b.id).cloned(),
+                position: Vec3::new(
+                    f64::from(b.position[0]),
+                    f64::from(b.position[1]),
+                    f64::from(b.position[2]),
+                ),
+                orientation: Quat::new(
+                    f64::from(b.orientation[0]),
+                    f64::from(b.orientation[1]),
+                    f64::from(b.orientation[2]),
+                    f64::from(b.orientation[3]),
+                ),
+                tracking_valid: b.tracking_valid(),
+                mean_error: Some(b.mean_error),
+            };
+            up_axis.body_to_world(&mut pose);
+            pose
+        })
+        .collect();
+    let server_latency = match (frame.ticks, clock_frequency) {
+        (Some(t), Some(f)) => t.exposure_to_transmit(f),
+        _ => frame.latency.map(f64::from),
+    };
+    MocapFrame {
+        frame_number: frame.frame_number,
+        source_timestamp: frame.timestamp,
+        received_unix_ns,
+        server_latency,
+        bodies,
     }
 }
 
