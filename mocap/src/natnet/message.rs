@@ -213,7 +213,7 @@ pub fn encode_string(id: MessageId, text: &str, out: &mut Vec<u8>) -> Result<(),
 
 /// CONNECT (and DISCOVERY): the client introduces itself.
 ///
-/// NatNetLib 3.x sends name[256] + app version + NatNet version (264 bytes); 4.x appends
+/// NatNetLib 3.x sends `name[256]` + app version + NatNet version (264 bytes); 4.x appends
 /// connection options (subscribed-data-only flag, requested bitstream version, 4 spare bytes);
 /// the 2.x PacketClient sent nothing at all. All of these decode.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

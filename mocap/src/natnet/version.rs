@@ -67,7 +67,7 @@ impl Version {
 
     // --- FRAMEOFDATA gates (NatNet SDK PacketClient.cpp, 2.7 … 4.x) ---
 
-    /// 4.1+: every frame section is `count, i32 byte count, items` ([S] in protocols.md).
+    /// 4.1+: every frame section is `count, i32 byte count, items` (`[S]` in protocols.md).
     pub const fn has_section_sizes(self) -> bool {
         self.at_least(4, 1)
     }
