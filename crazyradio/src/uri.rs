@@ -196,10 +196,7 @@ fn parse_dongle(text: &str) -> Result<Dongle, UriError> {
         return Err(bad());
     }
     if text.len() < 10 && text.bytes().all(|b| b.is_ascii_digit()) {
-        // Leading zeros would not print back; an index is written plainly.
-        if text.len() > 1 && text.starts_with('0') {
-            return Err(bad());
-        }
+        // "01" is index 1, as in cflib; it prints back as "1".
         return text.parse().map(Dongle::Index).map_err(|_| bad());
     }
     Ok(Dongle::Serial(text.to_owned()))
@@ -306,6 +303,9 @@ mod tests {
         let uri = parse("radio://0/80/2M/e705").unwrap();
         assert_eq!(uri.address, [0, 0, 0, 0xE7, 0x05]);
         assert_eq!(uri.to_string(), "radio://0/80/2M/000000E705");
+        // Other non-canonical spellings print canonically too.
+        let uri = parse("radio://01/080/1M/E7").unwrap();
+        assert_eq!(uri.to_string(), "radio://1/80/1M/00000000E7");
         let uri = parse("radio://0/80/250K").unwrap();
         assert_eq!(uri.address, DEFAULT_ADDRESS);
         assert_eq!(uri.to_string(), "radio://0/80/250K/E7E7E7E7E7");
@@ -333,7 +333,6 @@ mod tests {
                 },
             ),
             ("radio://x/80/2M", UriError::Dongle("x".into())),
-            ("radio://01/80/2M", UriError::Dongle("01".into())),
             ("radio:///80/2M", UriError::Dongle("".into())),
             ("radio://0/126/2M", UriError::Channel("126".into())),
             ("radio://0/-1/2M", UriError::Channel("-1".into())),
