@@ -133,6 +133,11 @@ impl Ard {
 pub enum RadioError {
     #[error("no Crazyradio dongle found (no USB device 1915:7777 attached)")]
     NotFound,
+    #[error("no Crazyradio dongle found: USB is not available on this machine (libusb: {source})")]
+    UsbUnavailable {
+        #[source]
+        source: rusb::Error,
+    },
     #[error("no Crazyradio {selector}: {attached} attached")]
     NoSuchDongle { selector: String, attached: usize },
     #[error(

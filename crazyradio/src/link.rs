@@ -12,6 +12,7 @@
 use std::collections::HashMap;
 use std::fmt;
 use std::future::Future;
+use std::hash::{BuildHasherDefault, Hasher};
 use std::pin::Pin;
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread;
@@ -301,8 +302,34 @@ impl Default for LinkConfig {
     }
 }
 
-/// Statistics of every drone a link has talked to, readable from any thread.
-pub type SharedStats = Arc<Mutex<HashMap<RadioTarget, StatsWindow>>>;
+/// FNV-1a, for the per-drone tables: their keys are seven bytes and looked up on every
+/// packet, where std's DoS-resistant SipHash costs more than the rest of a simulated transfer.
+#[derive(Debug, Clone, Copy)]
+pub struct FnvHasher(u64);
+
+impl Default for FnvHasher {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Hasher for FnvHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &byte in bytes {
+            self.0 = (self.0 ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+/// A table keyed by radio target.
+pub type TargetMap<V> = HashMap<RadioTarget, V, BuildHasherDefault<FnvHasher>>;
+
+/// Statistics snapshots of every drone a link has talked to, readable from any thread.
+pub type SharedStats = Arc<Mutex<TargetMap<LinkStats>>>;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Mode {
@@ -313,12 +340,18 @@ enum Mode {
     Plain,
 }
 
+/// One drone's link state.
+#[derive(Debug, Clone)]
+struct Session {
+    mode: Mode,
+    stats: StatsWindow,
+}
+
 /// Per-drone links over one transceiver: safelink, resends, statistics, ack decoding.
 pub struct LinkCore<T> {
     radio: T,
     config: LinkConfig,
-    modes: HashMap<RadioTarget, Mode>,
-    stats: SharedStats,
+    sessions: TargetMap<Session>,
 }
 
 impl<T: Transceiver> LinkCore<T> {
@@ -326,8 +359,7 @@ impl<T: Transceiver> LinkCore<T> {
         Self {
             radio,
             config,
-            modes: HashMap::new(),
-            stats: SharedStats::default(),
+            sessions: TargetMap::default(),
         }
     }
 
@@ -339,114 +371,19 @@ impl<T: Transceiver> LinkCore<T> {
         &mut self.radio
     }
 
-    /// A handle on the statistics this core keeps.
-    pub fn shared_stats(&self) -> SharedStats {
-        Arc::clone(&self.stats)
-    }
-
     pub fn stats(&self, to: &RadioTarget) -> Option<LinkStats> {
-        read_stats(&self.stats, to)
+        self.sessions.get(to).map(|s| s.stats.snapshot())
     }
 
     /// Sends `packet` to `to` and returns the drone's ack: handshake first if safelink is
     /// wanted and not yet on; the packet resent unchanged while unacked, up to the limit.
     pub fn exchange(&mut self, to: &Target, packet: &Packet) -> Result<Ack, LinkError> {
-        let mut attempts = 0;
-        let wanted = if to.safelink {
-            Mode::NeedsHandshake
-        } else {
-            Mode::Plain
-        };
-        let mut mode = *self.modes.entry(to.radio).or_insert(wanted);
-        if !to.safelink {
-            mode = Mode::Plain;
-        } else if mode == Mode::NeedsHandshake {
-            mode = self.handshake(&to.radio, &mut attempts)?;
-        }
-
-        let bytes = AckPayload::from_packet(packet);
-        let mut bytes = bytes;
-        if let Mode::Safe(counters) = mode {
-            bytes.set_header(counters.stamp(bytes.header()));
-        }
-        for _ in 0..=self.config.resend_limit {
-            let raw = self.radio.send_packet(&to.radio, bytes.as_slice())?;
-            attempts += 1;
-            self.record(&to.radio, &raw);
-            if !raw.received {
-                continue;
-            }
-            let payload = raw.payload.as_slice();
-            let downlink = match mode {
-                Mode::Safe(mut counters) => {
-                    let seen = counters.on_acked(payload);
-                    mode = Mode::Safe(counters);
-                    match seen {
-                        Downlink::New(bytes) => Some(bytes),
-                        Downlink::Duplicate => {
-                            self.with_stats(&to.radio, StatsWindow::record_duplicate);
-                            None
-                        }
-                        Downlink::None => None,
-                    }
-                }
-                _ => (!payload.is_empty()).then_some(payload),
-            };
-            let downlink = match downlink.map(Packet::from_bytes) {
-                Some(Ok(packet)) if !packet.is_null() => Some(packet),
-                Some(Err(err)) => {
-                    // A payload that is no CRTP packet (32 bytes is one too many): count the
-                    // ack, drop the bytes.
-                    tracing::warn!(target = %to.radio, %err, "undecodable ack payload dropped");
-                    None
-                }
-                _ => None,
-            };
-            if downlink.is_some() {
-                self.with_stats(&to.radio, StatsWindow::record_downlink);
-            }
-            self.modes.insert(to.radio, mode);
-            return Ok(Ack {
-                retries: raw.retries,
-                power_detector: raw.power_detector,
-                attempts,
-                downlink,
-            });
-        }
-        if matches!(mode, Mode::Safe(_)) {
-            self.modes.insert(to.radio, Mode::NeedsHandshake);
-        }
-        Err(LinkError::NoAck {
-            target: to.radio,
-            attempts,
-        })
-    }
-
-    fn handshake(&mut self, to: &RadioTarget, attempts: &mut u32) -> Result<Mode, LinkError> {
-        let stats = Arc::clone(&self.stats);
-        let window = self.config.stats_window;
-        let outcome = safelink::enable(&mut self.radio, to, self.config.safelink_tries, |raw| {
-            record_into(&stats, window, to, raw)
-        })?;
-        let mode = match outcome {
-            Handshake::Enabled { attempts: n } => {
-                *attempts += n;
-                Mode::Safe(HostSafelink::new())
-            }
-            Handshake::Unsupported { attempts: n } => {
-                *attempts += n;
-                tracing::warn!(target = %to, "drone acks but does not echo the safelink handshake: sending without safelink");
-                Mode::Plain
-            }
-            Handshake::NoAck { attempts: n } => {
-                return Err(LinkError::NoAck {
-                    target: *to,
-                    attempts: *attempts + n,
-                });
-            }
-        };
-        self.modes.insert(*to, mode);
-        Ok(mode)
+        let config = self.config;
+        let session = self.sessions.entry(to.radio).or_insert_with(|| Session {
+            mode: Mode::NeedsHandshake,
+            stats: StatsWindow::new(config.stats_window),
+        });
+        exchange(&mut self.radio, &config, session, to, packet)
     }
 
     /// Sends `packets` to every drone of `group`, without acks.
@@ -462,35 +399,112 @@ impl<T: Transceiver> LinkCore<T> {
                 max: MAX,
             });
         }
-        let encoded: Vec<AckPayload> = packets.iter().map(AckPayload::from_packet).collect();
-        let slices: Vec<&[u8]> = encoded.iter().map(AckPayload::as_slice).collect();
-        self.radio.send_many_no_ack(&group.target(), &slices)?;
+        let mut encoded = [AckPayload::EMPTY; MAX];
+        let mut slices: [&[u8]; MAX] = [&[]; MAX];
+        for (slot, packet) in encoded.iter_mut().zip(packets) {
+            *slot = AckPayload::from_packet(packet);
+        }
+        for (slice, payload) in slices.iter_mut().zip(&encoded) {
+            *slice = payload.as_slice();
+        }
+        self.radio
+            .send_many_no_ack(&group.target(), &slices[..packets.len()])?;
         Ok(())
     }
-
-    fn record(&self, to: &RadioTarget, raw: &RawAck) {
-        record_into(&self.stats, self.config.stats_window, to, raw);
-    }
-
-    fn with_stats(&self, to: &RadioTarget, f: impl FnOnce(&mut StatsWindow)) {
-        let mut table = self.stats.lock().unwrap_or_else(PoisonError::into_inner);
-        f(table
-            .entry(*to)
-            .or_insert_with(|| StatsWindow::new(self.config.stats_window)));
-    }
 }
 
-fn record_into(stats: &SharedStats, window: usize, to: &RadioTarget, raw: &RawAck) {
-    let mut table = stats.lock().unwrap_or_else(PoisonError::into_inner);
-    table
-        .entry(*to)
-        .or_insert_with(|| StatsWindow::new(window))
-        .record(raw.received.then_some(raw.retries));
+fn record(stats: &mut StatsWindow, raw: &RawAck) {
+    stats.record(raw.received.then_some(raw.retries));
 }
 
-fn read_stats(stats: &SharedStats, to: &RadioTarget) -> Option<LinkStats> {
-    let table = stats.lock().unwrap_or_else(PoisonError::into_inner);
-    table.get(to).map(StatsWindow::snapshot)
+fn exchange<T: Transceiver>(
+    radio: &mut T,
+    config: &LinkConfig,
+    session: &mut Session,
+    to: &Target,
+    packet: &Packet,
+) -> Result<Ack, LinkError> {
+    let mut attempts = 0;
+    if !to.safelink {
+        session.mode = Mode::Plain;
+    } else if session.mode == Mode::NeedsHandshake {
+        let stats = &mut session.stats;
+        let outcome = safelink::enable(radio, &to.radio, config.safelink_tries, |raw| {
+            record(stats, raw)
+        })?;
+        session.mode = match outcome {
+            Handshake::Enabled { attempts: n } => {
+                attempts += n;
+                Mode::Safe(HostSafelink::new())
+            }
+            Handshake::Unsupported { attempts: n } => {
+                attempts += n;
+                tracing::warn!(target = %to.radio, "drone acks but does not echo the safelink handshake: sending without safelink");
+                Mode::Plain
+            }
+            Handshake::NoAck { attempts: n } => {
+                return Err(LinkError::NoAck {
+                    target: to.radio,
+                    attempts: n,
+                });
+            }
+        };
+    }
+
+    let mut bytes = AckPayload::from_packet(packet);
+    if let Mode::Safe(counters) = session.mode {
+        bytes.set_header(counters.stamp(bytes.header()));
+    }
+    for _ in 0..=config.resend_limit {
+        let raw = radio.send_packet(&to.radio, bytes.as_slice())?;
+        attempts += 1;
+        record(&mut session.stats, &raw);
+        if !raw.received {
+            continue;
+        }
+        let payload = raw.payload.as_slice();
+        let downlink = match &mut session.mode {
+            Mode::Safe(counters) => match counters.on_acked(payload) {
+                Downlink::New(bytes) => Some(bytes),
+                Downlink::Duplicate => {
+                    session.stats.record_duplicate();
+                    None
+                }
+                Downlink::None => None,
+            },
+            _ => Some(payload),
+        };
+        let downlink = match downlink {
+            // Empty, or a null packet (header & 0xF3 == 0xF3): nothing to deliver.
+            None | Some([]) => None,
+            Some([header, ..]) if header & 0xF3 == 0xF3 => None,
+            Some(bytes) => match Packet::from_bytes(bytes) {
+                Ok(packet) => {
+                    session.stats.record_downlink();
+                    Some(packet)
+                }
+                Err(err) => {
+                    // A payload that is no CRTP packet (32 bytes is one too many): the ack
+                    // counts, the bytes are dropped.
+                    tracing::warn!(target = %to.radio, %err, "undecodable ack payload dropped");
+                    None
+                }
+            },
+        };
+        return Ok(Ack {
+            retries: raw.retries,
+            power_detector: raw.power_detector,
+            attempts,
+            downlink,
+        });
+    }
+    if matches!(session.mode, Mode::Safe(_)) {
+        session.mode = Mode::NeedsHandshake;
+    }
+    Err(LinkError::NoAck {
+        target: to.radio,
+        attempts,
+    })
 }
 
 /// A boxed future, so that [`Link`] can be used as `dyn Link`.
@@ -534,6 +548,21 @@ enum Request {
     },
 }
 
+/// One exchange, then that drone's statistics published for [`Link::stats`].
+fn exchange_and_publish<T: Transceiver>(
+    core: &mut LinkCore<T>,
+    published: &SharedStats,
+    to: &Target,
+    packet: &Packet,
+) -> Result<Ack, LinkError> {
+    let result = core.exchange(to, packet);
+    if let Some(snapshot) = core.stats(&to.radio) {
+        let mut table = published.lock().unwrap_or_else(PoisonError::into_inner);
+        table.insert(to.radio, snapshot);
+    }
+    result
+}
+
 /// A [`Link`] over a transceiver that lives on its own thread: blocking USB calls never run
 /// on a tokio worker. The async side sends requests through a channel and awaits a oneshot
 /// reply. Dropping the link closes the channel and the thread ends after its current request.
@@ -549,7 +578,8 @@ impl RadioLink {
         T: Transceiver + Send + 'static,
     {
         let mut core = LinkCore::new(radio, config);
-        let stats = core.shared_stats();
+        let stats = SharedStats::default();
+        let published = Arc::clone(&stats);
         let (requests, mut inbox) = mpsc::channel::<Request>(64);
         thread::Builder::new()
             .name(name.to_owned())
@@ -558,12 +588,15 @@ impl RadioLink {
                     // A dropped reply means the caller stopped waiting; nothing to do about it.
                     match request {
                         Request::Send { to, packet, reply } => {
-                            let _ = reply.send(core.exchange(&to, &packet));
+                            let _ = reply
+                                .send(exchange_and_publish(&mut core, &published, &to, &packet));
                         }
                         Request::SendAll { batch, reply } => {
                             let results = batch
                                 .iter()
-                                .map(|(to, packet)| core.exchange(to, packet))
+                                .map(|(to, packet)| {
+                                    exchange_and_publish(&mut core, &published, to, packet)
+                                })
                                 .collect();
                             let _ = reply.send(results);
                         }
@@ -631,6 +664,7 @@ impl Link for RadioLink {
     }
 
     fn stats(&self, to: &RadioTarget) -> Option<LinkStats> {
-        read_stats(&self.stats, to)
+        let table = self.stats.lock().unwrap_or_else(PoisonError::into_inner);
+        table.get(to).copied()
     }
 }

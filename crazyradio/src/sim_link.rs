@@ -9,7 +9,6 @@
 //! [`LinkCore`] over it, so the simulated link runs the very safelink and statistics code
 //! the USB link runs, and waits out the simulated latency on the tokio clock.
 
-use std::collections::HashMap;
 use std::sync::{Mutex, PoisonError};
 use std::time::Duration;
 
@@ -19,7 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::driver::RadioError;
 use crate::link::{
     Ack, AckPayload, BROADCAST_ADDRESS, BroadcastGroup, Link, LinkConfig, LinkCore, LinkError,
-    LinkFuture, MAX_RADIO_PAYLOAD, RadioTarget, RawAck, Target, Transceiver,
+    LinkFuture, MAX_RADIO_PAYLOAD, RadioTarget, RawAck, Target, TargetMap, Transceiver,
 };
 use crate::packet::Packet;
 use crate::stats::LinkStats;
@@ -93,7 +92,7 @@ pub struct AirStats {
 pub struct SimRadio {
     config: SimConfig,
     rng: ChaCha8Rng,
-    peers: HashMap<RadioTarget, Box<dyn Peer>>,
+    peers: TargetMap<Box<dyn Peer>>,
     /// Simulated time spent on the air since the radio was made.
     clock: Duration,
     /// Simulated time not yet waited out by [`SimLink`].
@@ -106,7 +105,7 @@ impl SimRadio {
         Self {
             config,
             rng: ChaCha8Rng::seed_from_u64(config.seed),
-            peers: HashMap::new(),
+            peers: TargetMap::default(),
             clock: Duration::ZERO,
             owed: Duration::ZERO,
             air: AirStats::default(),

@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use rusb::UsbContext;
+use rusb::UsbContext as _;
 
 use crate::driver::{FirmwareVersion, RadioError};
 
@@ -49,7 +49,7 @@ pub trait UsbDevice: Send {
 
 /// A Crazyradio opened through rusb.
 pub struct RusbDevice {
-    handle: rusb::DeviceHandle<rusb::GlobalContext>,
+    handle: rusb::DeviceHandle<rusb::Context>,
     version: u16,
     serial: Option<String>,
 }
@@ -147,8 +147,8 @@ fn describe(dongle: &Dongle) -> String {
 
 const STRING_TIMEOUT: Duration = Duration::from_secs(1);
 
-fn read_serial<T: UsbContext>(
-    handle: &rusb::DeviceHandle<T>,
+fn read_serial(
+    handle: &rusb::DeviceHandle<rusb::Context>,
     descriptor: &rusb::DeviceDescriptor,
 ) -> Option<String> {
     let languages = handle.read_languages(STRING_TIMEOUT).ok()?;
@@ -168,12 +168,19 @@ fn bcd_device(descriptor: &rusb::DeviceDescriptor) -> u16 {
         | u16::from(version.sub_minor())
 }
 
-/// Every Crazyradio on the bus, in libusb's enumeration order (the order cflib numbers them).
-pub fn list_dongles() -> Result<Vec<DongleInfo>, RadioError> {
-    let devices = rusb::devices().map_err(|source| RadioError::Usb {
+/// The devices on the bus. A libusb context of our own rather than rusb's global one, whose
+/// first use panics where USB is unavailable (a container without /dev/bus/usb).
+fn devices() -> Result<rusb::DeviceList<rusb::Context>, RadioError> {
+    let context = rusb::Context::new().map_err(|source| RadioError::UsbUnavailable { source })?;
+    context.devices().map_err(|source| RadioError::Usb {
         op: "listing USB devices",
         source,
-    })?;
+    })
+}
+
+/// Every Crazyradio on the bus, in libusb's enumeration order (the order cflib numbers them).
+pub fn list_dongles() -> Result<Vec<DongleInfo>, RadioError> {
+    let devices = devices()?;
     let mut found = Vec::new();
     let mut index = 0;
     for device in devices.iter() {
@@ -210,10 +217,7 @@ pub fn list_dongles() -> Result<Vec<DongleInfo>, RadioError> {
 /// Opens the selected Crazyradio (not yet configured: [`crate::driver::Crazyradio::new`]
 /// checks the firmware and sets it up).
 pub fn open(selector: &Dongle) -> Result<RusbDevice, RadioError> {
-    let devices = rusb::devices().map_err(|source| RadioError::Usb {
-        op: "listing USB devices",
-        source,
-    })?;
+    let devices = devices()?;
     let mut count = 0;
     for device in devices.iter() {
         let Ok(descriptor) = device.device_descriptor() else {
