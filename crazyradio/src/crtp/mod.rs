@@ -6,6 +6,16 @@
 //! cannot carry is an error naming the field, not a wrapped number; bytes that are not a
 //! message we know are a [`CrtpError`], never a panic.
 //!
+//! ```
+//! use crazyradio::crtp::{Setpoint, Uplink};
+//!
+//! let hover = Uplink::Setpoint(Setpoint::Position { position: [1.0, 0.0, 0.5], yaw: 0.0 });
+//! let packet = hover.encode()?; // port 7 channel 0: [7, f32 x, y, z, f32 yaw in degrees]
+//! assert_eq!(packet.header(), 0x7C);
+//! assert_eq!(Uplink::decode(&packet)?, hover);
+//! # Ok::<(), crazyradio::crtp::CrtpError>(())
+//! ```
+//!
 //! Layout:
 //! - [`setpoint`]: generic setpoints (stop, position, full state, velocity world, hover) and
 //!   notify-setpoint-stop, port 7.
