@@ -401,6 +401,90 @@ impl PoseSource for FeedSource {
     }
 }
 
+/// Which pose source a config names, e.g. `mocap = "natnet"` in the lab config:
+/// `sim` / `sim:N` / `sim:N@HZ` (N hovering bodies, default 3 at 100 Hz), `natnet` /
+/// `natnet:IPV4` (live, optionally overriding the server address), `replay:FILE.mcap`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SourceSpec {
+    Simulated { bodies: usize, rate_hz: f64 },
+    NatNet { server: Option<std::net::Ipv4Addr> },
+    Replay { path: std::path::PathBuf },
+}
+
+/// A source spec that does not parse, with what was expected.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+#[error(
+    "mocap source `{0}`: expected `sim`, `sim:N`, `sim:N@HZ`, `natnet`, `natnet:IPV4` or `replay:FILE.mcap`"
+)]
+pub struct SourceSpecError(String);
+
+impl std::str::FromStr for SourceSpec {
+    type Err = SourceSpecError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || SourceSpecError(s.to_owned());
+        let (kind, arg) = match s.trim().split_once(':') {
+            Some((k, a)) => (k, Some(a)),
+            None => (s.trim(), None),
+        };
+        match (kind, arg) {
+            ("sim" | "simulated", None) => Ok(SourceSpec::Simulated {
+                bodies: 3,
+                rate_hz: 100.0,
+            }),
+            ("sim" | "simulated", Some(arg)) => {
+                let (n, rate) = match arg.split_once('@') {
+                    Some((n, r)) => (n, r.trim().parse::<f64>().map_err(|_| bad())?),
+                    None => (arg, 100.0),
+                };
+                let bodies: usize = n.trim().parse().map_err(|_| bad())?;
+                if bodies == 0 || !(rate.is_finite() && rate >= 1.0) {
+                    return Err(bad());
+                }
+                Ok(SourceSpec::Simulated {
+                    bodies,
+                    rate_hz: rate,
+                })
+            }
+            ("natnet", None) => Ok(SourceSpec::NatNet { server: None }),
+            ("natnet", Some(ip)) => Ok(SourceSpec::NatNet {
+                server: Some(ip.trim().parse().map_err(|_| bad())?),
+            }),
+            ("replay", Some(path)) if !path.trim().is_empty() => Ok(SourceSpec::Replay {
+                path: path.trim().into(),
+            }),
+            _ => Err(bad()),
+        }
+    }
+}
+
+impl SourceSpec {
+    /// Opens the source: the live client with `natnet` (its server replaced if the spec
+    /// names one), a replay at `speed`, or the simulation, all on `clock`.
+    pub async fn open(
+        &self,
+        natnet: crate::client::ClientConfig,
+        speed: crate::replay::ReplaySpeed,
+        clock: Arc<dyn Clock>,
+    ) -> Result<Box<dyn PoseSource>, SourceError> {
+        Ok(match self {
+            SourceSpec::Simulated { bodies, rate_hz } => {
+                Box::new(SimulatedSource::hover_circle(*bodies, *rate_hz, clock))
+            }
+            SourceSpec::NatNet { server } => {
+                let mut config = natnet;
+                if let Some(ip) = server {
+                    config.server = *ip;
+                }
+                Box::new(crate::client::NatNetClient::start(config, clock).await?)
+            }
+            SourceSpec::Replay { path } => {
+                Box::new(crate::replay::ReplaySource::open(path, speed, clock)?)
+            }
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -440,6 +524,40 @@ mod tests {
         }
         // t = 0.7, 0.8, 0.9 s and 1.7, 1.8, 1.9 s: frames 8-10 and 18-20.
         assert_eq!(invalid, vec![8, 9, 10, 18, 19, 20]);
+    }
+
+    #[test]
+    fn parses_source_specs() {
+        assert_eq!(
+            "sim".parse(),
+            Ok(SourceSpec::Simulated {
+                bodies: 3,
+                rate_hz: 100.0
+            })
+        );
+        assert_eq!(
+            "sim:5@120".parse(),
+            Ok(SourceSpec::Simulated {
+                bodies: 5,
+                rate_hz: 120.0
+            })
+        );
+        assert_eq!("natnet".parse(), Ok(SourceSpec::NatNet { server: None }));
+        assert_eq!(
+            "natnet:10.0.0.2".parse(),
+            Ok(SourceSpec::NatNet {
+                server: Some(std::net::Ipv4Addr::new(10, 0, 0, 2))
+            })
+        );
+        assert_eq!(
+            "replay:fixtures/mocap/a.mcap".parse(),
+            Ok(SourceSpec::Replay {
+                path: "fixtures/mocap/a.mcap".into()
+            })
+        );
+        for bad in ["", "sim:0", "sim:x", "natnet:host", "replay:", "usb"] {
+            assert!(bad.parse::<SourceSpec>().is_err(), "{bad}");
+        }
     }
 
     #[tokio::test]
