@@ -29,6 +29,9 @@ pub struct CrazyflieParams {
     pub thrust_to_torque: f64,
     /// Gravity, m/s².
     pub gravity: f64,
+    /// Radius of the disc the airframe sweeps, m: arm plus half a 45 mm propeller. Anything
+    /// closer to an obstacle than this touches it.
+    pub body_radius: f64,
 }
 
 impl CrazyflieParams {
@@ -41,6 +44,7 @@ impl CrazyflieParams {
         motor_thrust_max: 0.12,
         thrust_to_torque: 0.00699,
         gravity: GRAVITY,
+        body_radius: 0.046 + 0.0225,
     };
 
     /// Collective thrust that balances the weight, N.

@@ -126,11 +126,58 @@ pub fn saturate(params: &CrazyflieParams, f: MotorForces) -> (MotorForces, bool)
     (forces, clamped)
 }
 
-/// The time derivative of the state under a constant wrench: eqs. (1a–1f).
-fn derivative(p: &CrazyflieParams, s: &QuadState, w: &Wrench) -> QuadState {
-    let (sphi, cphi) = s.attitude.x.sin_cos();
-    let (sth, cth) = s.attitude.y.sin_cos();
-    let (spsi, cpsi) = s.attitude.z.sin_cos();
+/// Sines and cosines of (φ, θ, ψ).
+#[derive(Debug, Clone, Copy)]
+struct Trig {
+    s: [f64; 3],
+    c: [f64; 3],
+}
+
+impl Trig {
+    fn of(a: &Vector3<f64>) -> Self {
+        let (s0, c0) = a.x.sin_cos();
+        let (s1, c1) = a.y.sin_cos();
+        let (s2, c2) = a.z.sin_cos();
+        Self {
+            s: [s0, s1, s2],
+            c: [c0, c1, c2],
+        }
+    }
+
+    /// The trig of `a`, from that of the nearby `base` (attitude `base_a`) by the angle-sum
+    /// formulas. Within one RK4 step the stages' angles differ from the step's start by
+    /// δ = O(Δt · rate), so short series for sin δ and cos δ are exact to rounding and three
+    /// `sin_cos` calls per step replace twelve (the dominant cost of a step); a larger δ falls
+    /// back to `sin_cos`.
+    fn near(base: &Trig, base_a: &Vector3<f64>, a: &Vector3<f64>) -> Self {
+        let mut out = *base;
+        for k in 0..3 {
+            let d = a[k] - base_a[k];
+            if d == 0.0 {
+                continue;
+            }
+            if d.abs() < 1e-2 {
+                let d2 = d * d;
+                // Truncation below 1e-17 relative for |δ| < 0.01.
+                let sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0));
+                let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0));
+                out.s[k] = base.s[k] * cd + base.c[k] * sd;
+                out.c[k] = base.c[k] * cd - base.s[k] * sd;
+            } else {
+                let (sk, ck) = a[k].sin_cos();
+                out.s[k] = sk;
+                out.c[k] = ck;
+            }
+        }
+        out
+    }
+}
+
+/// The time derivative of the state under a constant wrench: eqs. (1a–1f), with the trig of
+/// the state's attitude given.
+fn derivative(p: &CrazyflieParams, s: &QuadState, w: &Wrench, t: &Trig) -> QuadState {
+    let [sphi, sth, spsi] = t.s;
+    let [cphi, cth, cpsi] = t.c;
     let f_m = w.thrust / p.mass;
     let accel = Vector3::new(
         (cpsi * sth * cphi + spsi * sphi) * f_m,
@@ -165,10 +212,14 @@ fn advance(s: &QuadState, d: &QuadState, h: f64) -> QuadState {
 /// One classical Runge–Kutta step of length `dt` with the wrench held constant (the motors
 /// are commanded at the controller rate and hold their force between commands).
 pub fn rk4_step(p: &CrazyflieParams, s: &QuadState, w: &Wrench, dt: f64) -> QuadState {
-    let k1 = derivative(p, s, w);
-    let k2 = derivative(p, &advance(s, &k1, dt / 2.0), w);
-    let k3 = derivative(p, &advance(s, &k2, dt / 2.0), w);
-    let k4 = derivative(p, &advance(s, &k3, dt), w);
+    let t1 = Trig::of(&s.attitude);
+    let k1 = derivative(p, s, w, &t1);
+    let s2 = advance(s, &k1, dt / 2.0);
+    let k2 = derivative(p, &s2, w, &Trig::near(&t1, &s.attitude, &s2.attitude));
+    let s3 = advance(s, &k2, dt / 2.0);
+    let k3 = derivative(p, &s3, w, &Trig::near(&t1, &s.attitude, &s3.attitude));
+    let s4 = advance(s, &k3, dt);
+    let k4 = derivative(p, &s4, w, &Trig::near(&t1, &s.attitude, &s4.attitude));
     let sum = |a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>, d: &Vector3<f64>| {
         (a + (b + c) * 2.0 + d) * (dt / 6.0)
     };

@@ -99,8 +99,10 @@ impl FlightProfile {
 pub struct CubicSpline {
     t: Vec<f64>,
     y: Vec<f64>,
-    /// Second derivatives at the knots.
-    m: Vec<f64>,
+    /// Per segment i, the polynomial y_i + b τ + c τ² + d τ³ in τ = t − t_i.
+    coeffs: Vec<[f64; 3]>,
+    /// The knot spacing when it is uniform (the planner's Δt), for direct indexing.
+    uniform: Option<f64>,
 }
 
 impl CubicSpline {
@@ -109,12 +111,17 @@ impl CubicSpline {
     pub fn clamped(t: Vec<f64>, y: Vec<f64>, d0: f64, dn: f64) -> Self {
         let n = t.len();
         if n < 2 {
-            let m = vec![0.0; n];
-            return Self { t, y, m };
+            return Self {
+                t,
+                y,
+                coeffs: Vec::new(),
+                uniform: None,
+            };
         }
         let h: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-        // Tridiagonal system a_i M_(i−1) + b_i M_i + c_i M_(i+1) = r_i, solved by the Thomas
-        // algorithm (diagonally dominant, so no pivoting is needed).
+        // Second derivatives M_i at the knots from the tridiagonal system
+        // a_i M_(i−1) + b_i M_i + c_i M_(i+1) = r_i, solved by the Thomas algorithm
+        // (diagonally dominant, so no pivoting is needed).
         let mut a = vec![0.0; n];
         let mut b = vec![0.0; n];
         let mut c = vec![0.0; n];
@@ -141,7 +148,22 @@ impl CubicSpline {
         for i in (0..n - 1).rev() {
             m[i] = (r[i] - c[i] * m[i + 1]) / b[i];
         }
-        Self { t, y, m }
+        let coeffs = (0..n - 1)
+            .map(|i| {
+                let slope = (y[i + 1] - y[i]) / h[i] - h[i] * (2.0 * m[i] + m[i + 1]) / 6.0;
+                [slope, m[i] / 2.0, (m[i + 1] - m[i]) / (6.0 * h[i])]
+            })
+            .collect();
+        let uniform = h
+            .iter()
+            .all(|&hi| (hi - h[0]).abs() <= 1e-9 * h[0])
+            .then_some(h[0]);
+        Self {
+            t,
+            y,
+            coeffs,
+            uniform,
+        }
     }
 
     /// Value, first and second derivative at `t`; outside the knots the end value is held (at
@@ -158,19 +180,15 @@ impl CubicSpline {
             return (self.y[n - 1], 0.0, 0.0);
         }
         // The segment [t_i, t_(i+1)] holding t.
-        let i = self.t.partition_point(|&ti| ti <= t).clamp(1, n - 1) - 1;
-        let h = self.t[i + 1] - self.t[i];
-        let (m0, m1) = (self.m[i], self.m[i + 1]);
-        let (y0, y1) = (self.y[i], self.y[i + 1]);
-        let a = self.t[i + 1] - t;
-        let b = t - self.t[i];
-        let value = m0 * a * a * a / (6.0 * h)
-            + m1 * b * b * b / (6.0 * h)
-            + (y0 / h - m0 * h / 6.0) * a
-            + (y1 / h - m1 * h / 6.0) * b;
-        let slope = -m0 * a * a / (2.0 * h) + m1 * b * b / (2.0 * h) - (y0 / h - m0 * h / 6.0)
-            + (y1 / h - m1 * h / 6.0);
-        let curvature = (m0 * a + m1 * b) / h;
+        let i = match self.uniform {
+            Some(h) => (((t - self.t[0]) / h) as usize).min(n - 2),
+            None => self.t.partition_point(|&ti| ti <= t).clamp(1, n - 1) - 1,
+        };
+        let tau = t - self.t[i];
+        let [b, c, d] = self.coeffs[i];
+        let value = self.y[i] + tau * (b + tau * (c + tau * d));
+        let slope = b + tau * (2.0 * c + tau * 3.0 * d);
+        let curvature = 2.0 * c + tau * 6.0 * d;
         (value, slope, curvature)
     }
 }

@@ -131,6 +131,10 @@ pub struct CommandFilter {
     value: f64,
     rate: f64,
     accel: f64,
+    /// The step the transition below was computed for, and e^(−ωΔt) (saves an `exp` per
+    /// update at a fixed rate).
+    step: f64,
+    decay: f64,
 }
 
 impl CommandFilter {
@@ -141,6 +145,8 @@ impl CommandFilter {
             value,
             rate: 0.0,
             accel: 0.0,
+            step: 0.0,
+            decay: 1.0,
         }
     }
 
@@ -149,7 +155,11 @@ impl CommandFilter {
         let w = self.omega;
         let x0 = self.value - u;
         let v0 = self.rate;
-        let decay = (-w * dt).exp();
+        if dt != self.step {
+            self.step = dt;
+            self.decay = (-w * dt).exp();
+        }
+        let decay = self.decay;
         let x = decay * ((1.0 + w * dt) * x0 + dt * v0);
         let v = decay * (-w * w * dt * x0 + (1.0 - w * dt) * v0);
         self.value = u + x;
@@ -250,7 +260,7 @@ impl SmcController {
         let f_eff = thrust.max(1e-3 * p.hover_thrust());
         let mut ux = m * a_cmd.x / f_eff;
         let mut uy = m * a_cmd.y / f_eff;
-        let u_norm = ux.hypot(uy);
+        let u_norm = (ux * ux + uy * uy).sqrt();
         let u_max = self.config.max_tilt.sin();
         if u_norm > u_max {
             ux *= u_max / u_norm;

@@ -14,6 +14,7 @@ use super::params::CrazyflieParams;
 use super::quadrotor::{PositionNoise, QuadState, Quadrotor};
 use super::reference::{Phase, Reference};
 use super::smc::{Setpoint, SmcConfig, SmcController};
+use crate::planner::trajectory::TrajectorySample;
 
 /// A quadrotor with the sliding-mode controller in the loop.
 ///
@@ -308,9 +309,11 @@ pub fn fly(
     }
     let mut saturated_since_record = vec![false; references.len()];
 
+    // Each drone's setpoint for the coming step; after the step it is the one the error is
+    // measured against, and the next step's input.
+    let mut setpoints: Vec<Setpoint> = references.iter().map(|r| r.sample(0.0)).collect();
     let progress_every = (steps / 100).max(1);
     for step in 0..steps {
-        let t = step as f64 * dt;
         let t_next = (step + 1) as f64 * dt;
         for (i, d) in drones.iter_mut().enumerate() {
             let tally = &mut tallies[i];
@@ -318,18 +321,19 @@ pub fn fly(
                 continue;
             }
             let r = &references[i];
-            let before = d.quad.clone();
-            let saturated = d.step(&r.sample(t), dt);
+            let before = d.quad.state;
+            let saturated = d.step(&setpoints[i], dt);
             if !d.quad.state.is_finite() {
                 // Freeze the drone where it last was, so statistics stay finite and the report
                 // can say what happened.
-                d.quad = before;
+                d.quad.state = before;
                 tally.diverged_at = Some(t_next);
                 continue;
             }
             tally.saturated_steps += usize::from(saturated);
             saturated_since_record[i] |= saturated;
-            let error = (r.sample(t_next).position - d.quad.state.position).norm();
+            setpoints[i] = r.sample(t_next);
+            let error = (setpoints[i].position - d.quad.state.position).norm();
             tally.sum_sq += error * error;
             tally.steps += 1;
             if error > tally.max_error {
@@ -386,4 +390,51 @@ pub fn fly(
         drones: flights,
         failures,
     }
+}
+
+/// Where a drone was at each of `times` — pairs (plan time, flight time), s — as planar
+/// trajectory samples stamped with the plan time: the record interpolated linearly, velocity
+/// from the record's differences, no acceleration. This is the flown counterpart of a plan's
+/// samples, for the planner's metrics.
+pub fn flown_at(drone: &DroneFlight, times: &[(f64, f64)]) -> Vec<TrajectorySample> {
+    let s = &drone.samples;
+    times
+        .iter()
+        .filter_map(|&(plan_t, t)| {
+            let n = s.len();
+            let (p, v) = if n >= 2 {
+                let i = s.partition_point(|x| x.t <= t).clamp(1, n - 1) - 1;
+                let (a, b) = (&s[i], &s[i + 1]);
+                let h = b.t - a.t;
+                let u = ((t - a.t) / h).clamp(0.0, 1.0);
+                let lerp = |k: usize| a.flown[k] + u * (b.flown[k] - a.flown[k]);
+                let rate = |k: usize| (b.flown[k] - a.flown[k]) / h;
+                ([lerp(0), lerp(1)], [rate(0), rate(1)])
+            } else {
+                let only = s.first()?;
+                ([only.flown[0], only.flown[1]], [0.0; 2])
+            };
+            Some(TrajectorySample {
+                t: plan_t,
+                p,
+                v,
+                a: [0.0; 2],
+            })
+        })
+        .collect()
+}
+
+/// The whole recorded flight of a drone as planar samples (flight time), for continuous
+/// separation and clearance checks on the flown path.
+pub fn flown_path(drone: &DroneFlight) -> Vec<TrajectorySample> {
+    drone
+        .samples
+        .iter()
+        .map(|s| TrajectorySample {
+            t: s.t,
+            p: [s.flown[0], s.flown[1]],
+            v: [0.0; 2],
+            a: [0.0; 2],
+        })
+        .collect()
 }
