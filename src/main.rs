@@ -16,6 +16,8 @@ struct Cli {
 enum Command {
     /// Plan a scenario: search, reallocation, corridors; print a summary, write JSON / SVG.
     Plan(formation_gs::cli::plan::PlanArgs),
+    /// Crazyradio: `radio scan` lists dongles and finds Crazyflies, `radio ping URI` checks one.
+    Radio(formation_gs::cli::radio::RadioArgs),
     /// Motion capture: `mocap listen` connects to Motive and prints (and records) what it sends.
     Mocap(formation_gs::cli::mocap::MocapArgs),
     /// A stand-in Motive: stream a recording (--replay FILE.mcap) or simulated poses as NatNet.
@@ -33,6 +35,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<ExitCode> = match cli.command {
         Command::Plan(args) => formation_gs::cli::plan::run(args),
+        Command::Radio(args) => formation_gs::cli::radio::run(args),
         Command::Mocap(args) => formation_gs::cli::mocap::run_mocap(args),
         Command::NatnetServe(args) => formation_gs::cli::mocap::run_natnet_serve(args),
     };

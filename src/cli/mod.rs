@@ -3,3 +3,4 @@
 
 pub mod mocap;
 pub mod plan;
+pub mod radio;
