@@ -10,6 +10,17 @@
 //! - [`crtp`]: typed messages, [`crtp::Uplink`] / [`crtp::Downlink`], to and from `Packet`s
 //!   (setpoints, localization and packed broadcasts, high-level commander, supervisor, log,
 //!   echo, protocol version), and the firmware's quaternion compression.
+//!
+//! Layout (link side):
+//! - [`usb`]: the few USB calls the driver makes, as the [`usb::UsbDevice`] trait, with the rusb
+//!   implementation and dongle discovery.
+//! - [`driver`]: the [`driver::Crazyradio`] driver: firmware check, vendor requests, packets and
+//!   acks, no-ack sends, the two-packet batch, channel scans.
+//! - [`link`]: the async [`link::Link`] trait the flight runtime uses; [`link::LinkCore`]
+//!   (safelink, resends, statistics) over any [`link::Transceiver`]; [`link::RadioLink`], a
+//!   transceiver on its own thread.
+//! - [`safelink`]: host and Crazyflie sides of safelink; [`stats`]: per-drone link statistics.
+//! - [`sim_link`]: the simulated radio and its [`sim_link::Peer`]s, seeded loss and latency.
 
 pub mod driver;
 pub mod link;
