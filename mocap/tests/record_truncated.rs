@@ -59,7 +59,7 @@ async fn cut_short_recording_keeps_its_complete_chunks() {
     let bytes = recording(&frames);
     let cut = &bytes[..bytes.len() * 6 / 10];
     assert!(
-        matches!(record::read_frames(cut), Err(_)),
+        record::read_frames(cut).is_err(),
         "strict reading reports the damage"
     );
     let (kept, damage) = record::read_frames_partial(cut);
