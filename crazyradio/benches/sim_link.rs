@@ -1,15 +1,17 @@
 //! Throughput of the simulated radio: packets delivered per second to simulated Crazyflies,
-//! raw (the air alone) and through the link core (safelink, statistics, ack decoding).
+//! raw (the air alone), through the link core (safelink, statistics, ack decoding), and
+//! through the async `Link` trait.
 //! Goal: at least 1 M packets/s.
 
 use std::collections::VecDeque;
 
 use crazyradio::Packet;
+use crazyradio::link::Link;
 use crazyradio::link::{
     AckPayload, DataRate, LinkConfig, LinkCore, RadioTarget, Target, Transceiver,
 };
 use crazyradio::safelink::CrazyflieSafelink;
-use crazyradio::sim_link::{Peer, SimConfig, SimRadio};
+use crazyradio::sim_link::{Peer, SimConfig, SimLink, SimRadio};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 
 /// A peer with the Crazyflie's safelink that delivers into a counter.
@@ -91,6 +93,32 @@ fn bench(c: &mut Criterion) {
                 let ack = lossy.exchange(&drones[i % drones.len()], &packet);
                 let _ = std::hint::black_box(ack);
             }
+        })
+    });
+
+    // Through the async `Link` trait, as the flight runtime calls it: one awaited send per
+    // packet, and one tick-style batch.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .build()
+        .unwrap();
+    let link = SimLink::new(radio(0.0), LinkConfig::default());
+    group.bench_function("link_send_x1000", |b| {
+        b.iter(|| {
+            runtime.block_on(async {
+                for i in 0..BATCH {
+                    let ack = link.send(drones[i % drones.len()], packet.clone()).await;
+                    let _ = std::hint::black_box(ack);
+                }
+            })
+        })
+    });
+    group.bench_function("link_send_all_x1000", |b| {
+        b.iter(|| {
+            let batch: Vec<(Target, Packet)> = (0..BATCH)
+                .map(|i| (drones[i % drones.len()], packet.clone()))
+                .collect();
+            let acks = runtime.block_on(link.send_all(batch));
+            std::hint::black_box(acks)
         })
     });
     group.finish();
