@@ -159,6 +159,8 @@ pub enum RadioError {
     },
     #[error("the dongle answered a packet with an empty IN transfer (no status byte)")]
     EmptyStatus,
+    #[error("cannot start the radio thread: {0}")]
+    Thread(String),
 }
 
 fn usb(op: &'static str) -> impl FnOnce(rusb::Error) -> RadioError {

@@ -336,8 +336,10 @@ enum Mode {
     /// Safelink wanted, handshake not done (or to be redone).
     NeedsHandshake,
     Safe(HostSafelink),
-    /// No safelink: asked for, or the firmware acked but never echoed the handshake.
-    Plain,
+    /// The firmware acked the handshake but never echoed it: sent without safelink.
+    Unsupported,
+    /// Safelink not asked for (`safelink=0`).
+    Off,
 }
 
 /// One drone's link state.
@@ -426,8 +428,12 @@ fn exchange<T: Transceiver>(
 ) -> Result<Ack, LinkError> {
     let mut attempts = 0;
     if !to.safelink {
-        session.mode = Mode::Plain;
-    } else if session.mode == Mode::NeedsHandshake {
+        session.mode = Mode::Off;
+    } else if session.mode == Mode::Off {
+        // Asked for again after packets without it: start from a handshake.
+        session.mode = Mode::NeedsHandshake;
+    }
+    if session.mode == Mode::NeedsHandshake {
         let stats = &mut session.stats;
         let outcome = safelink::enable(radio, &to.radio, config.safelink_tries, |raw| {
             record(stats, raw)
@@ -440,7 +446,7 @@ fn exchange<T: Transceiver>(
             Handshake::Unsupported { attempts: n } => {
                 attempts += n;
                 tracing::warn!(target = %to.radio, "drone acks but does not echo the safelink handshake: sending without safelink");
-                Mode::Plain
+                Mode::Unsupported
             }
             Handshake::NoAck { attempts: n } => {
                 return Err(LinkError::NoAck {
@@ -611,6 +617,16 @@ impl RadioLink {
                 }
             })?;
         Ok(Self { requests, stats })
+    }
+
+    /// Opens a real dongle, configures it, and moves it onto its own thread.
+    pub fn open_usb(dongle: &crate::uri::Dongle, config: LinkConfig) -> Result<Self, RadioError> {
+        let radio = crate::driver::Crazyradio::open(dongle)?;
+        let name = match dongle {
+            crate::uri::Dongle::Index(i) => format!("crazyradio-{i}"),
+            crate::uri::Dongle::Serial(s) => format!("crazyradio-{s}"),
+        };
+        Self::spawn(radio, config, &name).map_err(|err| RadioError::Thread(err.to_string()))
     }
 
     async fn call<R>(&self, request: Request, reply: oneshot::Receiver<R>) -> Result<R, LinkError> {

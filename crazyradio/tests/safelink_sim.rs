@@ -196,3 +196,28 @@ fn a_drone_that_went_away_is_resynchronized_when_it_returns() {
     assert_eq!(stats.sent, 1 + 1 + 3 + 10 + 2);
     assert_eq!(stats.acked, 4);
 }
+
+#[test]
+fn turning_safelink_on_later_starts_with_a_handshake() {
+    let cf = TestCrazyflie::new();
+    let record = cf.record.clone();
+    let mut radio = SimRadio::new(SimConfig::default());
+    radio.add_peer(AT, Box::new(cf));
+    let mut core = LinkCore::new(radio, LinkConfig::default());
+    assert_eq!(
+        core.exchange(&Target::without_safelink(AT), &numbered(0))
+            .unwrap()
+            .attempts,
+        1
+    );
+    assert_eq!(
+        core.exchange(&Target::new(AT), &numbered(1))
+            .unwrap()
+            .attempts,
+        2
+    );
+    let record = record.lock().unwrap();
+    assert_eq!(record.handshakes, 1);
+    let delivered: Vec<u32> = record.delivered.iter().map(|p| seq_of(p)).collect();
+    assert_eq!(delivered, vec![0, 1]);
+}
