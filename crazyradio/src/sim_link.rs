@@ -9,6 +9,7 @@
 //! [`LinkCore`] over it, so the simulated link runs the very safelink and statistics code
 //! the USB link runs, and waits out the simulated latency on the tokio clock.
 
+use std::collections::VecDeque;
 use std::sync::{Mutex, PoisonError};
 use std::time::Duration;
 
@@ -21,6 +22,7 @@ use crate::link::{
     LinkFuture, MAX_RADIO_PAYLOAD, RadioTarget, RawAck, Target, TargetMap, Transceiver,
 };
 use crate::packet::Packet;
+use crate::safelink::CrazyflieSafelink;
 use crate::stats::LinkStats;
 
 /// A simulated radio device at one channel/rate/address.
@@ -323,6 +325,89 @@ impl Link for SimLink {
     fn stats(&self, to: &RadioTarget) -> Option<LinkStats> {
         let core = self.core.lock().unwrap_or_else(PoisonError::into_inner);
         core.stats(to)
+    }
+}
+
+/// The CRTP side of a simulated Crazyflie: what sits behind its radio. Implement this and
+/// wrap it in a [`CrazyflieRadio`] to get a [`Peer`] with the firmware's radio behaviour.
+pub trait CrtpEndpoint: Send {
+    /// A CRTP packet from the host, once (safelink duplicates and null packets never reach
+    /// here).
+    fn uplink(&mut self, packet: Packet);
+
+    /// A packet that arrived on the broadcast address.
+    fn broadcast(&mut self, _packet: Packet) {}
+
+    /// The next packet to send to the host, asked for when the radio has room for one.
+    fn downlink(&mut self) -> Option<Packet> {
+        None
+    }
+
+    /// `false` while the radio is off: nothing is heard or acked.
+    fn powered(&self) -> bool {
+        true
+    }
+}
+
+/// A Crazyflie's radio as the nRF firmware runs it (`esb.c`): safelink on the Crazyflie side,
+/// ack payloads taken from the endpoint's downlink one at a time, null packets answered
+/// but not delivered, broadcasts passed on unacked.
+pub struct CrazyflieRadio<E> {
+    endpoint: E,
+    safelink: CrazyflieSafelink,
+    outbox: VecDeque<AckPayload>,
+}
+
+impl<E: CrtpEndpoint> CrazyflieRadio<E> {
+    pub fn new(endpoint: E) -> Self {
+        Self {
+            endpoint,
+            safelink: CrazyflieSafelink::new(),
+            outbox: VecDeque::new(),
+        }
+    }
+
+    pub fn endpoint(&self) -> &E {
+        &self.endpoint
+    }
+
+    pub fn endpoint_mut(&mut self) -> &mut E {
+        &mut self.endpoint
+    }
+
+    /// Whether the host has turned safelink on.
+    pub fn safelink_enabled(&self) -> bool {
+        self.safelink.enabled()
+    }
+}
+
+impl<E: CrtpEndpoint> Peer for CrazyflieRadio<E> {
+    fn receive(&mut self, uplink: &[u8]) -> Option<AckPayload> {
+        if !self.endpoint.powered() {
+            return None;
+        }
+        if self.outbox.is_empty()
+            && let Some(packet) = self.endpoint.downlink()
+        {
+            self.outbox.push_back(AckPayload::from_packet(&packet));
+        }
+        let outcome = self.safelink.on_uplink(uplink, &mut self.outbox);
+        if let Some(bytes) = outcome.deliver
+            && bytes.first().is_some_and(|&h| h & 0xF3 != 0xF3)
+            // A 32-byte uplink is one byte too long for CRTP: the stack drops it.
+            && let Ok(packet) = Packet::from_bytes(bytes)
+        {
+            self.endpoint.uplink(packet);
+        }
+        Some(outcome.ack)
+    }
+
+    fn receive_broadcast(&mut self, bytes: &[u8]) {
+        if self.endpoint.powered()
+            && let Ok(packet) = Packet::from_bytes(bytes)
+        {
+            self.endpoint.broadcast(packet);
+        }
     }
 }
 

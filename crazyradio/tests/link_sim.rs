@@ -223,3 +223,81 @@ fn a_radio_uri_names_a_target() {
     assert!(!target.safelink);
     assert_eq!(target.radio.rate, DataRate::Rate1M);
 }
+
+/// The firmware's link echo behind a simulated radio; `log` keeps what reached it.
+#[derive(Default)]
+struct EchoEndpoint {
+    pending: std::collections::VecDeque<Packet>,
+    log: Arc<std::sync::Mutex<(Vec<Packet>, usize)>>,
+}
+
+impl crazyradio::sim_link::CrtpEndpoint for EchoEndpoint {
+    fn uplink(&mut self, packet: Packet) {
+        if packet.port() == 15 && packet.channel() == 0 {
+            self.pending.push_back(packet.clone());
+        }
+        self.log.lock().unwrap().0.push(packet);
+    }
+
+    fn broadcast(&mut self, _packet: Packet) {
+        self.log.lock().unwrap().1 += 1;
+    }
+
+    fn downlink(&mut self) -> Option<Packet> {
+        self.pending.pop_front()
+    }
+}
+
+#[test]
+fn crazyflie_radio_wraps_a_crtp_endpoint() {
+    use crazyradio::link::LinkCore;
+    use crazyradio::sim_link::CrazyflieRadio;
+
+    let endpoint = EchoEndpoint::default();
+    let log = endpoint.log.clone();
+    let mut radio = SimRadio::new(SimConfig {
+        seed: 3,
+        packet_loss: 0.2,
+        ack_loss: 0.2,
+        ..SimConfig::default()
+    });
+    radio.add_peer(drone(1), Box::new(CrazyflieRadio::new(endpoint)));
+    let config = LinkConfig {
+        resend_limit: 50,
+        ..LinkConfig::default()
+    };
+    let mut core = LinkCore::new(radio, config);
+    let to = Target::new(drone(1));
+    let mut echoes = Vec::new();
+    for i in 0..100u32 {
+        let echo = Packet::new(15, 0, &i.to_le_bytes()).unwrap();
+        if let Some(down) = core.exchange(&to, &echo).unwrap().downlink {
+            echoes.push(u32::from_le_bytes(down.payload().try_into().unwrap()));
+        }
+    }
+    // Poll the rest out with null packets (never delivered to the endpoint).
+    for _ in 0..10 {
+        if let Some(down) = core.exchange(&to, &Packet::null()).unwrap().downlink {
+            echoes.push(u32::from_le_bytes(down.payload().try_into().unwrap()));
+        }
+    }
+    assert_eq!(echoes, (0..100).collect::<Vec<_>>());
+    core.radio_mut().set_config(SimConfig::default());
+    core.broadcast(
+        &BroadcastGroup {
+            channel: 80,
+            rate: DataRate::Rate2M,
+        },
+        &[Packet::new(6, 2, &[0; 7]).unwrap()],
+    )
+    .unwrap();
+    let log = log.lock().unwrap();
+    // Safelink duplicates and nulls never reached the endpoint: exactly the 100 echoes.
+    let heard: Vec<u32> = log
+        .0
+        .iter()
+        .map(|p| u32::from_le_bytes(p.payload().try_into().unwrap()))
+        .collect();
+    assert_eq!(heard, (0..100).collect::<Vec<_>>());
+    assert_eq!(log.1, 1, "one broadcast heard");
+}
