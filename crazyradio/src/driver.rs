@@ -40,6 +40,7 @@ pub mod request {
     pub const ACK_ENABLE: u8 = 0x10;
     pub const SET_CONT_CARRIER: u8 = 0x20;
     pub const SCAN_CHANNELS: u8 = 0x21;
+    pub const SET_PACKET_LOSS_SIMULATION: u8 = 0x30;
     pub const LAUNCH_BOOTLOADER: u8 = 0xFF;
 }
 
@@ -349,6 +350,36 @@ impl<D: UsbDevice> Crazyradio<D> {
     pub fn set_ard(&mut self, ard: Ard) -> Result<(), RadioError> {
         let code = ard.code()?;
         self.vendor(request::SET_RADIO_ARD, code, &[])
+    }
+
+    /// Crazyradio 2.0 (firmware 5.0 and later) can drop a share of packets before sending
+    /// them and of acks after receiving them, to test a link under loss with real hardware.
+    pub fn set_packet_loss_simulation(
+        &mut self,
+        packet_loss_percent: u8,
+        ack_loss_percent: u8,
+    ) -> Result<(), RadioError> {
+        if !self.version.is_crazyradio_2() {
+            return Err(RadioError::InvalidArgument {
+                what: "packet-loss simulation on firmware",
+                value: self.version.to_string(),
+                allowed: "Crazyradio 2.0 firmware 5.0 or newer",
+            });
+        }
+        for percent in [packet_loss_percent, ack_loss_percent] {
+            if percent > 100 {
+                return Err(RadioError::InvalidArgument {
+                    what: "loss percentage",
+                    value: percent.to_string(),
+                    allowed: "0..=100",
+                });
+            }
+        }
+        self.vendor(
+            request::SET_PACKET_LOSS_SIMULATION,
+            0,
+            &[packet_loss_percent, ack_loss_percent],
+        )
     }
 
     /// Points the radio at `to`, writing only what differs from the last packet's target.

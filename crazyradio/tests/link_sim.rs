@@ -301,3 +301,32 @@ fn crazyflie_radio_wraps_a_crtp_endpoint() {
     assert_eq!(heard, (0..100).collect::<Vec<_>>());
     assert_eq!(log.1, 1, "one broadcast heard");
 }
+
+#[tokio::test]
+async fn the_simulated_radio_also_runs_on_its_own_thread() {
+    let mut radio = SimRadio::new(SimConfig {
+        seed: 8,
+        ack_loss: 0.3,
+        ..SimConfig::default()
+    });
+    let cf = TestCrazyflie::new();
+    let record = cf.record.clone();
+    radio.add_peer(drone(1), Box::new(cf));
+    let config = LinkConfig {
+        resend_limit: 40,
+        ..LinkConfig::default()
+    };
+    let link = crazyradio::link::RadioLink::spawn(radio, config, "sim-radio").unwrap();
+    for i in 0..50 {
+        link.send(Target::new(drone(1)), setpoint(i)).await.unwrap();
+    }
+    let delivered: Vec<u32> = record
+        .lock()
+        .unwrap()
+        .delivered
+        .iter()
+        .map(|p| u32::from_le_bytes(p[1..5].try_into().unwrap()))
+        .collect();
+    assert_eq!(delivered, (0..50).collect::<Vec<_>>());
+    assert!(link.stats(&drone(1)).unwrap().acked >= 51);
+}

@@ -318,3 +318,22 @@ fn scan_uses_arc_1_and_restores_it() {
     assert_eq!(radio.arc(), 3);
     usb.finish();
 }
+
+#[test]
+fn packet_loss_simulation_only_on_crazyradio_2() {
+    let (mut pa, usb) = opened(PA);
+    assert!(pa.set_packet_loss_simulation(10, 10).is_err());
+    usb.finish();
+
+    let (mut cr2, usb) = opened(CR2);
+    usb.then([Step::ControlOut {
+        request_type: 0x40,
+        request: 0x30,
+        value: 0,
+        index: 0,
+        data: vec![25, 5],
+    }]);
+    cr2.set_packet_loss_simulation(25, 5).unwrap();
+    assert!(cr2.set_packet_loss_simulation(101, 0).is_err());
+    usb.finish();
+}
