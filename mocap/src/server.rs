@@ -62,6 +62,9 @@ pub struct ServerConfig {
     /// For loss tests and fixtures: do not send every `n`-th frame (its number stays unused,
     /// as when the network drops it).
     pub drop_every: Option<u32>,
+    /// Hold the source until the first CONNECT, so a replay is not half over before
+    /// anyone listens.
+    pub wait_for_client: bool,
 }
 
 impl Default for ServerConfig {
@@ -81,6 +84,7 @@ impl Default for ServerConfig {
             clock_frequency: 10_000_000,
             client_timeout: Duration::from_secs(10),
             drop_every: None,
+            wait_for_client: false,
         }
     }
 }
@@ -267,6 +271,10 @@ struct Worker {
 }
 
 impl Worker {
+    fn streaming(&self) -> bool {
+        !self.config.wait_for_client || self.stats.borrow().connects > 0
+    }
+
     fn ticks(&self) -> u64 {
         let ns = self.start.elapsed().as_nanos();
         u64::try_from(ns * u128::from(self.config.clock_frequency) / 1_000_000_000)
@@ -286,7 +294,7 @@ impl Worker {
                     // ICMP errors from a client that went away: not the server's problem.
                     Err(e) => tracing::debug!("command socket: {e}"),
                 },
-                frame = self.source.next_frame() => match frame? {
+                frame = self.source.next_frame(), if self.streaming() => match frame? {
                     Some(frame) => self.stream(frame).await,
                     None => {
                         self.stats.send_modify(|s| s.source_ended = true);

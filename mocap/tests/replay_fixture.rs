@@ -123,7 +123,29 @@ async fn streams_back_through_the_server_with_losses_and_occlusions() {
             .port()
     };
     let (command_port, data_port) = (port(0), port(1));
-    // The client first, so it is connected before the replay's first frames go out.
+    // The server holds the replay until a client connects, so nothing is streamed to no one.
+    let source =
+        ReplaySource::open(&fixture(), ReplaySpeed::Factor(3.0), SystemClock::shared()).unwrap();
+    let server = NatNetServer::start(
+        ServerConfig {
+            bind: std::net::Ipv4Addr::LOCALHOST,
+            command_port,
+            data_port,
+            transport: ServerTransport::Unicast,
+            version: Version::V4_2,
+            wait_for_client: true,
+            ..ServerConfig::default()
+        },
+        Box::new(source),
+    )
+    .await
+    .unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(
+        server.stats().frames_sent,
+        0,
+        "held until a client connects"
+    );
     let config = ClientConfig {
         command_port,
         data_port: Some(data_port),
@@ -135,21 +157,6 @@ async fn streams_back_through_the_server_with_losses_and_occlusions() {
     let mut client = NatNetClient::start(config, SystemClock::shared())
         .await
         .unwrap();
-    let source =
-        ReplaySource::open(&fixture(), ReplaySpeed::Factor(3.0), SystemClock::shared()).unwrap();
-    let server = NatNetServer::start(
-        ServerConfig {
-            bind: std::net::Ipv4Addr::LOCALHOST,
-            command_port,
-            data_port,
-            transport: ServerTransport::Unicast,
-            version: Version::V4_2,
-            ..ServerConfig::default()
-        },
-        Box::new(source),
-    )
-    .await
-    .unwrap();
     client.wait_connected(Duration::from_secs(5)).await.unwrap();
     let last = original.last().unwrap().frame_number;
     let mut received = Vec::new();
@@ -165,7 +172,10 @@ async fn streams_back_through_the_server_with_losses_and_occlusions() {
             break;
         }
     }
-    assert!(received.len() > 100, "only {} frames", received.len());
+    assert_eq!(
+        received[0].frame_number, original[0].frame_number,
+        "from the very first frame"
+    );
     for frame in &received {
         let orig = original
             .iter()

@@ -110,6 +110,9 @@ pub struct NatnetServeArgs {
     /// Do not send every N-th frame (simulated network loss).
     #[arg(long, value_name = "N")]
     pub drop_every: Option<u32>,
+    /// Start streaming only when the first client says CONNECT.
+    #[arg(long)]
+    pub wait_for_client: bool,
     /// Address to bind the command socket to.
     #[arg(long, default_value = "127.0.0.1", value_name = "IPV4")]
     pub bind: Ipv4Addr,
@@ -291,6 +294,7 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
     let started = clock.now();
     let mut table = PoseTable::new();
     let mut printed_bodies = 0usize;
+    let mut printed_version = Some(server.natnet_version);
     let mut window_start = started;
     let mut window_frames = 0u64;
     let mut total = 0u64;
@@ -324,9 +328,15 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
                     let names: Vec<String> = status.bodies.iter().map(|b| format!("{} (id {})", b.name, b.id)).collect();
                     println!("rigid bodies ({}): {}", names.len(), names.join(", "));
                 }
+                if status.version != printed_version {
+                    printed_version = status.version;
+                    if let Some(v) = status.version.filter(|&v| v != server.natnet_version) {
+                        println!("bitstream: decoding NatNet {v}, as asked for");
+                    }
+                }
                 let now = clock.now();
                 let rate = window_frames as f64 / (now - window_start).as_secs_f64().max(1e-9);
-                print_status(now - started, rate, &status, &table);
+                print_status(now, started, rate, &status, &table);
                 window_start = now;
                 window_frames = 0;
                 if stop_after.is_some_and(|d| now - started >= d) {
@@ -378,29 +388,40 @@ fn check_heights(checks: &mut Vec<(BodyRef, f64)>, frame: &MocapFrame, axis: UpA
     });
 }
 
-fn print_status(elapsed: Duration, rate: f64, status: &ClientStatus, table: &PoseTable) {
+/// A pose older than this is shown as stale, not tracked.
+const STALE: Duration = Duration::from_millis(500);
+
+fn print_status(
+    now: Duration,
+    started: Duration,
+    rate: f64,
+    status: &ClientStatus,
+    table: &PoseTable,
+) {
     let s = &status.stats;
     let latency = status.latency.map_or("-".to_owned(), ms);
     let rtt = status
         .round_trip
         .map_or("-".to_owned(), |d| ms(d.as_secs_f64()));
-    let tracked = table.iter().count();
-    let known = status.bodies.len().max(tracked);
+    let tracked = table.iter().filter(|p| p.age(now) <= STALE).count();
+    let known = status.bodies.len().max(table.iter().count());
+    let silence = match table.last_frame() {
+        Some((_, at)) if now.saturating_sub(at) > STALE => {
+            format!("  (no frames for {:.1} s)", (now - at).as_secs_f64())
+        }
+        None => "  (no frames yet)".to_owned(),
+        _ => String::new(),
+    };
     println!(
-        "t {:>6.1} s  {rate:>7.1} Hz  frame {}  missed {}  dup {}  latency {latency}  rtt {rtt}  tracked {tracked}/{known}{}",
-        elapsed.as_secs_f64(),
+        "t {:>6.1} s  {rate:>7.1} Hz  frame {}  missed {}  dup {}  latency {latency}  rtt {rtt}  tracked {tracked}/{known}{silence}",
+        (now - started).as_secs_f64(),
         status
             .last_frame_number
             .map_or("-".to_owned(), |n| n.to_string()),
         s.missed_frames,
         s.duplicates,
-        if status.connected {
-            ""
-        } else {
-            "  (no frames: reconnecting)"
-        },
     );
-    for pose in table.iter() {
+    for pose in table.iter().filter(|p| p.age(now) <= STALE) {
         let p = pose.pose.position;
         let name = pose
             .pose
@@ -457,6 +478,7 @@ async fn serve(args: NatnetServeArgs) -> anyhow::Result<ExitCode> {
         version: args.natnet_version,
         up_axis: args.up_axis,
         drop_every: args.drop_every,
+        wait_for_client: args.wait_for_client,
         ..ServerConfig::default()
     };
     let server = NatNetServer::start(config, source).await?;
