@@ -537,6 +537,31 @@ pub trait Link: Send + Sync {
     fn stats(&self, to: &RadioTarget) -> Option<LinkStats>;
 }
 
+impl<L: Link + ?Sized> Link for Arc<L> {
+    fn send(&self, to: Target, packet: Packet) -> LinkFuture<'_, Result<Ack, LinkError>> {
+        (**self).send(to, packet)
+    }
+
+    fn send_all(
+        &self,
+        batch: Vec<(Target, Packet)>,
+    ) -> LinkFuture<'_, Vec<Result<Ack, LinkError>>> {
+        (**self).send_all(batch)
+    }
+
+    fn broadcast(
+        &self,
+        group: BroadcastGroup,
+        packets: Vec<Packet>,
+    ) -> LinkFuture<'_, Result<(), LinkError>> {
+        (**self).broadcast(group, packets)
+    }
+
+    fn stats(&self, to: &RadioTarget) -> Option<LinkStats> {
+        (**self).stats(to)
+    }
+}
+
 enum Request {
     Send {
         to: Target,
