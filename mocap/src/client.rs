@@ -575,6 +575,13 @@ impl Worker {
             summary.natnet_version,
             self.config.up_axis
         );
+        if !info.natnet_version.is_supported() {
+            tracing::error!(
+                "{} streams NatNet {}, which this client cannot decode (2.5 … 4.x)",
+                summary.application,
+                info.natnet_version
+            );
+        }
         self.state = State::Connected;
         // Give the stream a full timeout to start before calling it lost.
         self.last_frame_at = Some(now);
