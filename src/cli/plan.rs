@@ -23,6 +23,9 @@ pub struct PlanArgs {
     /// Write a drawing of the map, corridors and paths to this SVG file.
     #[arg(long, value_name = "FILE")]
     pub svg: Option<PathBuf>,
+    /// Stop after the search stage (paths and corridors, no trajectory optimization).
+    #[arg(long)]
+    pub search_only: bool,
 }
 
 pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
@@ -31,8 +34,11 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
     let result = plan::search(&scenario).with_context(|| format!("{file}: cannot plan"))?;
     let comparison = cohesion::compare(&scenario, &result)
         .with_context(|| format!("{file}: cannot run the plain-A* comparison"))?;
-    let plan: Plan =
-        plan::plan_from(&scenario, result).with_context(|| format!("{file}: cannot plan"))?;
+    let plan: Plan = if args.search_only {
+        Plan::from_search(&scenario, &result)
+    } else {
+        plan::plan_from(&scenario, result).with_context(|| format!("{file}: cannot plan"))?
+    };
 
     let alpha2 = scenario.planner.weights.alpha2;
     println!(
@@ -55,6 +61,15 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
         n - comparison.alpha2.split_count(),
         n - comparison.plain.split_count(),
     );
+    for (label, c) in [
+        (format!("α2 = {alpha2}"), &comparison.alpha2),
+        ("α2 = 0".to_owned(), &comparison.plain),
+    ] {
+        let names = c.split_names(scenario.map.circles.len());
+        if !names.is_empty() {
+            println!("  split with {label}: {}", names.join(", "));
+        }
+    }
 
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&plan).context("serializing the plan")?;

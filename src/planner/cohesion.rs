@@ -26,6 +26,21 @@ impl Cohesion {
     pub fn obstacles(&self) -> usize {
         self.split.len()
     }
+
+    /// The split obstacles as the scenario names them (`map.circles[3]`, `map.rects[0]`),
+    /// given how many circles come first.
+    pub fn split_names(&self, circles: usize) -> Vec<String> {
+        (0..self.split.len())
+            .filter(|&k| self.split[k])
+            .map(|k| {
+                if k < circles {
+                    format!("map.circles[{k}]")
+                } else {
+                    format!("map.rects[{}]", k - circles)
+                }
+            })
+            .collect()
+    }
 }
 
 /// Compares every UAV path with the center path, obstacle by obstacle.
@@ -93,7 +108,7 @@ mod tests {
             Vec2::new(2.5, 5.0),
             Vec2::new(6.0, 10.0),
         ];
-        let c = cohesion(&[disc, far], &left, &[also_left.clone()]);
+        let c = cohesion(&[disc, far], &left, std::slice::from_ref(&also_left));
         assert_eq!(c.split, vec![false, false]);
         let c = cohesion(&[disc, far], &left, &[also_left, right]);
         assert_eq!(c.split, vec![true, false]);

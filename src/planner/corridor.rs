@@ -43,12 +43,12 @@ pub fn grow(map: &GridMap, seed: Rect, origin: Vec2, extent: f64) -> Rect {
         _ => r.max.y >= limit.max.y,
     };
     while active.iter().any(|&a| a) {
-        for side in 0..4 {
-            if !active[side] {
+        for (side, live) in active.iter_mut().enumerate() {
+            if !*live {
                 continue;
             }
             if at_limit(&r, side) {
-                active[side] = false;
+                *live = false;
                 continue;
             }
             let next = moved(&r, side, step);
@@ -66,7 +66,7 @@ pub fn grow(map: &GridMap, seed: Rect, origin: Vec2, extent: f64) -> Rect {
                 }
             }
             r = moved(&r, side, lo);
-            active[side] = false;
+            *live = false;
         }
     }
     r

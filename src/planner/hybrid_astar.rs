@@ -10,6 +10,7 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap, HashSet};
 use std::f64::consts::{PI, TAU};
+use std::hash::{BuildHasherDefault, Hasher};
 
 use dubins_paths::f64::{DubinsPath, PosRot};
 
@@ -29,16 +30,19 @@ pub struct HybridParams {
     pub clearance: f64,
     /// Give up after this many expansions.
     pub max_expansions: usize,
+    /// Weight on the heuristic (> 1 trades optimality for far fewer expansions).
+    pub greed: f64,
 }
 
 impl HybridParams {
     pub fn for_map(map: &GridMap, turning_radius: f64) -> Self {
         Self {
             turning_radius,
-            step: 1.5 * map.resolution,
+            step: 2.0 * map.resolution,
             heading_bins: 72,
             clearance: map.safe_distance,
             max_expansions: 200_000,
+            greed: 1.5,
         }
     }
 }
@@ -49,7 +53,30 @@ struct Node {
     heading: f64,
     g: f64,
     parent: u32,
+    /// The curvature of the primitive that reached this node.
+    curvature: f64,
 }
+
+/// Keys are already well-mixed cell and bin indices: a multiplicative hash is plenty, and
+/// much cheaper than SipHash in this inner loop.
+#[derive(Default)]
+struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x100_0000_01b3);
+        }
+    }
+    fn write_u64(&mut self, k: u64) {
+        self.0 = k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+type KeyBuild = BuildHasherDefault<KeyHasher>;
 
 #[derive(PartialEq)]
 struct Open {
@@ -114,12 +141,13 @@ pub fn hybrid_astar(
         heading: start.heading,
         g: 0.0,
         parent: NO_PARENT,
+        curvature: 0.0,
     }];
-    let mut best: HashMap<u64, f64> = HashMap::new();
-    let mut closed: HashSet<u64> = HashSet::new();
+    let mut best: HashMap<u64, f64, KeyBuild> = HashMap::default();
+    let mut closed: HashSet<u64, KeyBuild> = HashSet::default();
     let mut open = BinaryHeap::new();
     open.push(Open {
-        f: heuristic(start.position()),
+        f: p.greed * heuristic(start.position()),
         node: 0,
     });
     let mut expansions = 0usize;
@@ -129,10 +157,13 @@ pub fn hybrid_astar(
         if !closed.insert(k) {
             continue;
         }
-        if expansions % 3 == 0
+        // The shot is tried often, but only where the straight line to the goal is clear:
+        // far from the goal in clutter it would fail anyway, after many samples.
+        if expansions.is_multiple_of(3)
+            && map.segment_clear(n.pos, goal.position(), d)
             && let Some(shot) = analytic_shot(map, &n, goal, p)
         {
-            return Some(assemble(&nodes, node, shot, p.step));
+            return Some(assemble(map, &nodes, node, shot));
         }
         expansions += 1;
         if expansions > p.max_expansions {
@@ -164,9 +195,10 @@ pub fn hybrid_astar(
                 heading,
                 g,
                 parent: node,
+                curvature: c,
             });
             open.push(Open {
-                f: g + heuristic(pos),
+                f: g + p.greed * heuristic(pos),
                 node: (nodes.len() - 1) as u32,
             });
         }
@@ -229,38 +261,64 @@ pub fn unwrap_near(a: f64, reference: f64) -> f64 {
     a + TAU * ((reference - a + PI) / TAU).floor()
 }
 
-/// The node chain from the start to `last`, then the shot resampled at about `step`.
-fn assemble(nodes: &[Node], last: u32, shot: Vec<CenterPose>, step: f64) -> Vec<CenterPose> {
+/// The node chain from the start to `last`, re-traced along its arcs, then the shot, all
+/// resampled at about one cell: the center path then has about as many points as a UAV's
+/// grid path, which keeps the reallocation's padding small.
+fn assemble(map: &GridMap, nodes: &[Node], last: u32, shot: Vec<CenterPose>) -> Vec<CenterPose> {
     let mut chain = Vec::new();
     let mut i = last;
     while i != NO_PARENT {
-        let n = nodes[i as usize];
-        chain.push(CenterPose {
-            x: n.pos.x,
-            y: n.pos.y,
-            heading: n.heading,
-        });
-        i = n.parent;
+        chain.push(nodes[i as usize]);
+        i = nodes[i as usize].parent;
     }
     chain.reverse();
-    // The shot starts at the last node, already in the chain.
+    let spacing = map.resolution;
+    let pose = |pos: Vec2, heading: f64| CenterPose {
+        x: pos.x,
+        y: pos.y,
+        heading,
+    };
+    let mut out = vec![pose(chain[0].pos, chain[0].heading)];
+    for w in chain.windows(2) {
+        let (from, to) = (w[0], w[1]);
+        let arc = chord_arc_length(from, to);
+        let pieces = (arc / spacing).round().max(1.0) as usize;
+        let step = arc / pieces as f64;
+        let (mut pos, mut heading) = (from.pos, from.heading);
+        for _ in 1..pieces {
+            (pos, heading) = advance(pos, heading, to.curvature, step);
+            out.push(pose(pos, heading));
+        }
+        out.push(pose(to.pos, to.heading));
+    }
+    // The shot starts at the last node, already in the path.
     let mut travelled = 0.0;
     let mut prev = shot[0].position();
     let count = shot.len();
     for (k, s) in shot.into_iter().enumerate().skip(1) {
         travelled += (s.position() - prev).norm();
         prev = s.position();
-        if travelled >= step - 1e-9 || k == count - 1 {
-            chain.push(s);
+        if travelled >= spacing - 1e-9 || k == count - 1 {
+            out.push(s);
             travelled = 0.0;
         }
     }
     // A shot sample just before the goal may leave a tiny last step; merge it.
-    let n = chain.len();
-    if n >= 3 && (chain[n - 1].position() - chain[n - 2].position()).norm() < 0.25 * step {
-        chain.remove(n - 2);
+    let n = out.len();
+    if n >= 3 && (out[n - 1].position() - out[n - 2].position()).norm() < 0.25 * spacing {
+        out.remove(n - 2);
     }
-    chain
+    out
+}
+
+/// The arc length of the primitive from `from` to `to` (`to.curvature` applied).
+fn chord_arc_length(from: Node, to: Node) -> f64 {
+    let c = to.curvature;
+    if c == 0.0 {
+        (to.pos - from.pos).norm()
+    } else {
+        (to.heading - from.heading).abs() / c.abs()
+    }
 }
 
 /// Grid distance (8-connected, no corner cutting) from `goal` to every cell center whose

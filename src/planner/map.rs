@@ -154,6 +154,8 @@ pub struct GridMap {
     pub inflation: f64,
     obstacles: Vec<Obstacle>,
     bboxes: Vec<Rect>,
+    /// Obstacles by coarse bucket, so exact queries look only at the shapes near them.
+    buckets: Buckets,
     /// Per cell (row-major, `j * nx + i`): exact distance from the cell center to the nearest
     /// obstacle, capped at `cap`.
     clearance: Vec<f64>,
@@ -180,7 +182,8 @@ impl GridMap {
                 ))
             }))
             .collect();
-        let bboxes = obstacles.iter().map(Obstacle::bbox).collect();
+        let bboxes: Vec<Rect> = obstacles.iter().map(Obstacle::bbox).collect();
+        let buckets = Buckets::new(spec.width, spec.height, 8.0 * res, &bboxes);
         let inflation = safe_distance + 0.25 * res;
         // Far enough out that the quick accept tests below decide almost everywhere.
         let cap = inflation + 2.0 * res;
@@ -194,6 +197,7 @@ impl GridMap {
             inflation,
             obstacles,
             bboxes,
+            buckets,
             clearance: vec![cap; nx * ny],
             cap,
         };
@@ -302,11 +306,9 @@ impl GridMap {
         if self.clearance_bound(p) >= d {
             return true;
         }
-        self.obstacles
-            .iter()
-            .zip(&self.bboxes)
-            .filter(|(_, bb)| point_rect_distance(p, bb) < d)
-            .all(|(o, _)| o.distance(p) >= d)
+        self.near(&Rect::new(p, p), d).all(|k| {
+            point_rect_distance(p, &self.bboxes[k]) >= d || self.obstacles[k].distance(p) >= d
+        })
     }
 
     /// Whether the whole segment `a`–`b` is on the map and at least `d` from every obstacle
@@ -321,11 +323,9 @@ impl GridMap {
             return true;
         }
         let span = Rect::new(a.inf(&b), a.sup(&b));
-        self.obstacles
-            .iter()
-            .zip(&self.bboxes)
-            .filter(|(_, bb)| span_gap(&span, bb) < d)
-            .all(|(o, _)| o.segment_distance(a, b) >= d)
+        self.near(&span, d).all(|k| {
+            span_gap(&span, &self.bboxes[k]) >= d || self.obstacles[k].segment_distance(a, b) >= d
+        })
     }
 
     /// Whether the closed rectangle `r` lies on the map and at least `d` from every obstacle
@@ -335,11 +335,13 @@ impl GridMap {
         if r.min.x < b.min.x || r.min.y < b.min.y || r.max.x > b.max.x || r.max.y > b.max.y {
             return false;
         }
-        self.obstacles
-            .iter()
-            .zip(&self.bboxes)
-            .filter(|(_, bb)| span_gap(r, bb) < d)
-            .all(|(o, _)| o.rect_distance(r) >= d)
+        self.near(r, d)
+            .all(|k| span_gap(r, &self.bboxes[k]) >= d || self.obstacles[k].rect_distance(r) >= d)
+    }
+
+    /// Indices of the obstacles that may lie within `d` of `r` (some more than once).
+    fn near(&self, r: &Rect, d: f64) -> impl Iterator<Item = usize> + '_ {
+        self.buckets.around(r, d)
     }
 
     /// The exact clearance of a rectangle: distance to the nearest obstacle.
@@ -348,6 +350,67 @@ impl GridMap {
             .iter()
             .map(|o| o.rect_distance(r))
             .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// A coarse grid over the map listing, per bucket, the obstacles whose bounding boxes touch it
+/// (CSR layout: `starts[b]..starts[b + 1]` into `items`).
+#[derive(Debug, Clone)]
+struct Buckets {
+    size: f64,
+    nx: usize,
+    ny: usize,
+    starts: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Buckets {
+    fn new(width: f64, height: f64, size: f64, bboxes: &[Rect]) -> Self {
+        let nx = ((width / size).ceil() as usize).max(1);
+        let ny = ((height / size).ceil() as usize).max(1);
+        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
+        let range = |lo: f64, hi: f64, n: usize| {
+            let a = (lo / size).floor().clamp(0.0, (n - 1) as f64) as usize;
+            let b = (hi / size).floor().clamp(0.0, (n - 1) as f64) as usize;
+            a..=b
+        };
+        for (k, bb) in bboxes.iter().enumerate() {
+            for j in range(bb.min.y, bb.max.y, ny) {
+                for i in range(bb.min.x, bb.max.x, nx) {
+                    lists[j * nx + i].push(k as u32);
+                }
+            }
+        }
+        let mut starts = Vec::with_capacity(nx * ny + 1);
+        let mut items = Vec::new();
+        starts.push(0);
+        for l in lists {
+            items.extend(l);
+            starts.push(items.len() as u32);
+        }
+        Self {
+            size,
+            nx,
+            ny,
+            starts,
+            items,
+        }
+    }
+
+    /// Obstacles listed in the buckets that `r` grown by `d` touches. Queries off the map
+    /// clamp to the border buckets, which hold everything that reaches the border.
+    fn around(&self, r: &Rect, d: f64) -> impl Iterator<Item = usize> + '_ {
+        let clamp = |v: f64, n: usize| (v / self.size).floor().clamp(0.0, (n - 1) as f64) as usize;
+        let (i0, i1) = (clamp(r.min.x - d, self.nx), clamp(r.max.x + d, self.nx));
+        let (j0, j1) = (clamp(r.min.y - d, self.ny), clamp(r.max.y + d, self.ny));
+        (j0..=j1).flat_map(move |j| {
+            (i0..=i1).flat_map(move |i| {
+                let b = j * self.nx + i;
+                self.items[self.starts[b] as usize..self.starts[b + 1] as usize]
+                    .iter()
+                    .map(|&k| k as usize)
+            })
+        })
     }
 }
 

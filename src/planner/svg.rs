@@ -127,17 +127,29 @@ pub fn render(plan: &Plan, caption: Option<&str>) -> String {
         centre.join(" "),
         stroke + 0.5
     );
-    // Heading ticks every few samples: the formation's orientation ω along the center path.
-    let every = (plan.center.len() / 12).max(1);
+    // The formation's heading ω at a few samples: short arrows off the center path.
+    let every = (plan.center.len() / 10).max(1);
     for p in plan.center.iter().step_by(every) {
-        let len = 14.0;
+        let (tx, ty) = (x(p.x), y(p.y));
+        let (c, s_) = (p.heading.cos(), -p.heading.sin());
+        let len = 16.0;
         let _ = writeln!(
             s,
-            r##"<line x1="{:.2}" y1="{:.2}" x2="{:.2}" y2="{:.2}" stroke="#d62728" stroke-width="1.5"/>"##,
-            x(p.x),
-            y(p.y),
-            x(p.x) + len * p.heading.cos(),
-            y(p.y) - len * p.heading.sin()
+            r##"<path d="M{tx:.1},{ty:.1} l{:.1},{:.1}" stroke="#7a0000" stroke-width="1.5"/>"##,
+            len * c,
+            len * s_
+        );
+        let _ = writeln!(
+            s,
+            r##"<path d="M{:.1},{:.1} l{:.1},{:.1} M{:.1},{:.1} l{:.1},{:.1}" stroke="#7a0000" stroke-width="1.5"/>"##,
+            tx + len * c,
+            ty + len * s_,
+            -5.0 * c + 3.5 * s_,
+            -5.0 * s_ - 3.5 * c,
+            tx + len * c,
+            ty + len * s_,
+            -5.0 * c - 3.5 * s_,
+            -5.0 * s_ + 3.5 * c
         );
     }
 
@@ -145,7 +157,7 @@ pub fn render(plan: &Plan, caption: Option<&str>) -> String {
     let mut ly = margin + h * scale + 22.0;
     let _ = writeln!(
         s,
-        r##"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="#d62728" stroke-width="2.5" stroke-dasharray="8 5"/><text x="{:.1}" y="{:.1}">center path (ticks: heading)</text>"##,
+        r##"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="#d62728" stroke-width="2.5" stroke-dasharray="8 5"/><text x="{:.1}" y="{:.1}">center path (arrows: heading ω)</text>"##,
         margin,
         margin + 30.0,
         margin + 36.0,
@@ -154,15 +166,15 @@ pub fn render(plan: &Plan, caption: Option<&str>) -> String {
     let _ = writeln!(
         s,
         r##"<rect x="{:.1}" y="{:.1}" width="24" height="12" fill="#2ca02c" fill-opacity="0.15" stroke="#2ca02c"/><text x="{:.1}" y="{:.1}">safe corridors</text>"##,
-        margin + 250.0,
+        margin + 290.0,
         ly - 6.0,
-        margin + 280.0,
+        margin + 320.0,
         ly + 4.0
     );
     let _ = writeln!(
         s,
         r#"<text x="{:.1}" y="{:.1}">{} · L = {} · Δt = {} s · ● start ■ goal</text>"#,
-        margin + 400.0,
+        margin + 440.0,
         ly + 4.0,
         escape(&plan.scenario),
         plan.horizon(),

@@ -139,14 +139,24 @@ impl PartialOrd for Open {
 
 const NONE: u32 = u32::MAX;
 
-/// Buffers reused across the UAVs' searches (one per map cell).
+/// Buffers reused across the UAVs' searches, and what they can share: the UAVs search the
+/// same map against the same center path, mostly through the same cells, so which moves out of
+/// a cell are feasible and which center-path point is nearest a cell are computed once.
+/// A `Scratch` therefore belongs to one map and one center path.
 #[derive(Debug, Default)]
 pub struct Scratch {
     g: Vec<f64>,
     parent: Vec<u32>,
     closed: Vec<bool>,
     touched: Vec<u32>,
+    /// Per cell: bit 8 set once known; bit k the feasibility of move `NEIGHBORS[k]` between
+    /// cell centers.
+    moves: Vec<u16>,
+    /// Per cell: the center-path point nearest its center (`NONE` until asked).
+    nearest: Vec<u32>,
 }
+
+const KNOWN: u16 = 1 << 8;
 
 impl Scratch {
     fn prepare(&mut self, cells: usize) {
@@ -154,6 +164,8 @@ impl Scratch {
             self.g = vec![f64::INFINITY; cells];
             self.parent = vec![NONE; cells];
             self.closed = vec![false; cells];
+            self.moves = vec![0; cells];
+            self.nearest = vec![NONE; cells];
             self.touched.clear();
         } else {
             for &c in &self.touched {
@@ -164,6 +176,23 @@ impl Scratch {
             self.touched.clear();
         }
     }
+}
+
+/// Whether the move `d` from cell `c` is feasible between cell centers: the target free, no
+/// corner cut (both cells beside a diagonal free), and the segment clear by `clearance`.
+fn move_ok(map: &GridMap, c: Cell, (di, dj): (i64, i64), clearance: f64) -> bool {
+    let (ni, nj) = (c.0 as i64 + di, c.1 as i64 + dj);
+    if ni < 0 || nj < 0 || ni >= map.nx as i64 || nj >= map.ny as i64 {
+        return false;
+    }
+    let n = (ni as usize, nj as usize);
+    if !map.is_free(n) {
+        return false;
+    }
+    if di != 0 && dj != 0 && (!map.is_free((n.0, c.1)) || !map.is_free((c.0, n.1))) {
+        return false;
+    }
+    map.segment_clear(map.cell_center(c), map.cell_center(n), clearance)
 }
 
 /// Weights of swarm-A*'s two heuristic terms.
@@ -208,6 +237,11 @@ pub fn swarm_astar(
     // the safe distance that those points are known to keep.
     let inner_clearance = 0.5 * (map.safe_distance + map.inflation);
 
+    let near_end = |c: Cell| {
+        let close = |e: Cell| c.0.abs_diff(e.0) <= 2 && c.1.abs_diff(e.1) <= 2;
+        close(sc) || close(gc)
+    };
+
     let mut open = BinaryHeap::new();
     scratch.g[si as usize] = 0.0;
     scratch.touched.push(si);
@@ -216,45 +250,66 @@ pub fn swarm_astar(
         h: 0.0,
         cell: si,
     });
-    while let Some(Open { cell, f, .. }) = open.pop() {
+    while let Some(Open { cell, .. }) = open.pop() {
         let ci = cell as usize;
         if scratch.closed[ci] {
             continue;
         }
-        let _ = f;
         scratch.closed[ci] = true;
         if cell == gi {
             break;
         }
-        let (i, j) = (ci % map.nx, ci / map.nx);
-        let pos_p = position((i, j), cell);
-        let n_r = reference.points()[reference.nearest(pos_p)];
-        for (di, dj) in NEIGHBORS {
-            let (ni, nj) = (i as i64 + di, j as i64 + dj);
+        let here = (ci % map.nx, ci / map.nx);
+        let pos_p = position(here, cell);
+        let r = if cell == si || cell == gi {
+            reference.nearest(pos_p)
+        } else {
+            if scratch.nearest[ci] == NONE {
+                scratch.nearest[ci] = reference.nearest(pos_p) as u32;
+            }
+            scratch.nearest[ci] as usize
+        };
+        let n_r = reference.points()[r];
+        // Near this UAV's own start or goal, positions and free cells differ from the shared
+        // grid's: decide those moves afresh. Elsewhere, use (or fill) the shared table.
+        let special = near_end(here);
+        if !special && scratch.moves[ci] & KNOWN == 0 {
+            let mut bits = KNOWN;
+            for (k, &d) in NEIGHBORS.iter().enumerate() {
+                if move_ok(map, here, d, inner_clearance) {
+                    bits |= 1 << k;
+                }
+            }
+            scratch.moves[ci] = bits;
+        }
+        for (k, &(di, dj)) in NEIGHBORS.iter().enumerate() {
+            let (ni, nj) = (here.0 as i64 + di, here.1 as i64 + dj);
             if ni < 0 || nj < 0 || ni >= map.nx as i64 || nj >= map.ny as i64 {
                 continue;
             }
             let nc = (ni as usize, nj as usize);
             let nidx = map.index(nc) as u32;
-            if scratch.closed[nidx as usize] || !free(nc, nidx) {
+            if scratch.closed[nidx as usize] {
                 continue;
             }
-            if di != 0 && dj != 0 {
-                // No corner cutting: both cells beside a diagonal move must be free too.
-                let a = (ni as usize, j);
-                let b = (i, nj as usize);
-                if !free(a, map.index(a) as u32) || !free(b, map.index(b) as u32) {
-                    continue;
-                }
-            }
             let pos_c = position(nc, nidx);
-            let touches_end = cell == si || cell == gi || nidx == si || nidx == gi;
-            let need = if touches_end {
-                map.safe_distance
+            let feasible = if special {
+                let corner_ok = di == 0 || dj == 0 || {
+                    let a = (ni as usize, here.1);
+                    let b = (here.0, nj as usize);
+                    free(a, map.index(a) as u32) && free(b, map.index(b) as u32)
+                };
+                let touches_end = cell == si || cell == gi || nidx == si || nidx == gi;
+                let need = if touches_end {
+                    map.safe_distance
+                } else {
+                    inner_clearance
+                };
+                free(nc, nidx) && corner_ok && map.segment_clear(pos_p, pos_c, need)
             } else {
-                inner_clearance
+                scratch.moves[ci] & (1 << k) != 0
             };
-            if !map.segment_clear(pos_p, pos_c, need) {
+            if !feasible {
                 continue;
             }
             let g = scratch.g[ci] + (pos_c - pos_p).norm();
