@@ -115,8 +115,11 @@ async fn streaming_setpoints_outrank_high_level_until_notify_setpoint_stop() {
         )
         .await;
     bench.stream(0, hold(0.0, 0.0, 0.5), 2.0).await;
-    let x = bench.pose(0).position.x;
-    assert!(x.abs() < 0.02, "streaming hold kept x at {x}");
+    let p = bench.pose(0).position;
+    assert!(
+        (p - Vector3::new(0.0, 0.0, 0.5)).norm() < 0.02,
+        "the streaming hold kept it at {p}"
+    );
 
     // Hand back and command the high-level commander in the same tick.
     bench
@@ -223,8 +226,10 @@ async fn land_descends_then_the_motors_stop() {
     bench.run(2.5).await;
     let state = bench.state(0).await;
     assert!(!state.is_flying() && state.can_fly() && state.high_level_trajectory_finished());
-    // Idle again: a new takeoff is accepted.
+    // Idle again: a new takeoff is accepted (result code 0 in the port-8 answer).
+    bench.raw[0].clear();
     bench.takeoff(0, 0.3, 1.0).await;
+    assert_eq!(bench.high_level_result(0).await, (7, 0));
     bench.run(1.5).await;
     assert!((bench.pose(0).position.z - 0.3).abs() < 0.02);
 }
@@ -233,6 +238,10 @@ async fn land_descends_then_the_motors_stop() {
 async fn go_to_reaches_its_target_and_honours_the_group_mask() {
     let mut bench = Bench::new(&[Cf21]);
     hovering(&mut bench, 0).await;
+    // A takeoff while flying is refused (the planner takes off only when idle).
+    bench.raw[0].clear();
+    bench.takeoff(0, 1.0, 1.0).await;
+    assert_eq!(bench.high_level_result(0).await, (7, 1));
     bench
         .send(0, HighLevel::SetGroupMask { group_mask: 0b01 })
         .await;

@@ -44,8 +44,8 @@ use serde::{Deserialize, Serialize};
 
 use crazyradio::Packet;
 use crazyradio::crtp::{
-    Downlink, Localization, SupervisorCommand, SupervisorReply, SupervisorState as StateBits,
-    Uplink,
+    Downlink, HighLevel as HighLevelCommand, Localization, SupervisorCommand, SupervisorReply,
+    SupervisorState as StateBits, Uplink,
 };
 use crazyradio::link::{AckPayload, RadioTarget};
 use crazyradio::safelink::CrazyflieSafelink;
@@ -525,9 +525,8 @@ impl Firmware {
             }
             Uplink::Localization(localization) => self.localize(&localization),
             Uplink::HighLevel(command) => {
-                // The firmware's reply on port 8 carries the result code; the stand-in does
-                // not send it (no ground-station decoder reads it).
-                self.high_level.command(&command, self.seconds());
+                let code = self.high_level.command(&command, self.seconds());
+                self.answer_high_level(&command, code);
             }
             Uplink::Supervisor { command, legacy } => match command {
                 SupervisorCommand::Arm(arm) => {
@@ -591,7 +590,23 @@ impl Firmware {
         }
     }
 
-    /// Queues a downlink packet for a later ack.
+    /// `crtpCommanderHighLevelTask` answers every command on port 8 with the request's
+    /// first three bytes and the result code in the fourth (0 accepted, nonzero refused).
+    fn answer_high_level(&mut self, command: &HighLevelCommand, code: i32) {
+        let Ok(request) = Uplink::HighLevel(*command).encode() else {
+            return;
+        };
+        let mut reply = [0u8; 4];
+        for (r, b) in reply.iter_mut().zip(request.payload().iter().take(3)) {
+            *r = *b;
+        }
+        reply[3] = code.clamp(0, 255) as u8;
+        if let Ok(packet) = Packet::new(request.port(), request.channel(), &reply) {
+            self.queue(packet);
+        }
+    }
+
+    /// Queues a downlink message for a later ack.
     fn send(&mut self, message: Downlink) {
         let Ok(packet) = message.encode() else {
             // Every reply this firmware builds fits the wire; a failure would be a bug here,
@@ -599,6 +614,10 @@ impl Firmware {
             self.counters.downlink_dropped += 1;
             return;
         };
+        self.queue(packet);
+    }
+
+    fn queue(&mut self, packet: Packet) {
         if self.outbox.len() >= TX_QUEUE_LEN {
             self.counters.downlink_dropped += 1;
             return;

@@ -34,6 +34,8 @@ pub struct Bench {
     pub fleet: SimFleet,
     pub targets: Vec<Target>,
     pub inbox: Vec<VecDeque<Downlink>>,
+    /// Downlink packets no typed decoder knows.
+    pub raw: Vec<VecDeque<Packet>>,
     pub t: Duration,
     pub feed: Feed,
     /// Added to the true position before it is sent (a biased mocap).
@@ -71,6 +73,7 @@ impl Bench {
             link: SimLink::new(radio, link),
             fleet,
             inbox: vec![VecDeque::new(); models.len()],
+            raw: vec![VecDeque::new(); models.len()],
             offsets: vec![Vector3::zeros(); models.len()],
             targets,
             t: Duration::ZERO,
@@ -98,7 +101,11 @@ impl Bench {
             .await
             .expect("lossless air acks every packet");
         if let Some(p) = ack.downlink {
-            self.inbox[i].push_back(Downlink::decode(&p).expect("downlink decodes"));
+            match Downlink::decode(&p) {
+                Ok(d) => self.inbox[i].push_back(d),
+                // The high-level commander's answers (port 8) have no typed decoder.
+                Err(_) => self.raw[i].push_back(p),
+            }
         }
     }
 
@@ -168,6 +175,19 @@ impl Bench {
             self.send_packet(i, Packet::null()).await;
         }
         panic!("no such downlink from drone {i}; inbox {:?}", self.inbox[i]);
+    }
+
+    /// The next high-level commander answer from drone `i`: (command, result code).
+    pub async fn high_level_result(&mut self, i: usize) -> (u8, u8) {
+        for _ in 0..64 {
+            if let Some(pos) = self.raw[i].iter().position(|p| p.port() == 8) {
+                let p = self.raw[i].remove(pos).expect("present");
+                assert_eq!(p.payload().len(), 4, "answer {p:?}");
+                return (p.payload()[0], p.payload()[3]);
+            }
+            self.send_packet(i, Packet::null()).await;
+        }
+        panic!("no high-level answer from drone {i}");
     }
 
     /// The supervisor's state bitfield, asked over CRTP.
