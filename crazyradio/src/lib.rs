@@ -22,14 +22,14 @@
 //! - [`safelink`]: host and Crazyflie sides of safelink; [`stats`]: per-drone link statistics.
 //! - [`sim_link`]: the simulated radio and its [`sim_link::Peer`]s, seeded loss and latency.
 
+pub mod crtp;
 pub mod driver;
 pub mod link;
-pub mod crtp;
 pub mod packet;
-pub mod uri;
 pub mod safelink;
 pub mod sim_link;
 pub mod stats;
+pub mod uri;
 pub mod usb;
 
 pub use packet::{Packet, PacketError};
