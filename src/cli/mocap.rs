@@ -264,7 +264,7 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
         Transport::Unicast => println!("frames: unicast to this client"),
     }
     println!(
-        "up axis: server streams {}, shown Z-up (SI, metres)",
+        "up axis: taking the server to stream {} (--up-axis), shown Z-up (SI, metres)",
         args.up_axis
     );
 
