@@ -185,7 +185,7 @@ proptest! {
     fn mixer_round_trips_every_feasible_wrench(f in prop::array::uniform4(0.0..0.12f64)) {
         let w = motors_to_wrench(&CF, &f);
         let (back, saturated) = mix(&CF, &w);
-        prop_assert!(!saturated || f.iter().any(|&x| x < 1e-12 || x > 0.12 - 1e-12));
+        prop_assert!(!saturated || f.iter().any(|&x| !(1e-12..=0.12 - 1e-12).contains(&x)));
         for (a, b) in back.iter().zip(f) {
             prop_assert!((a - b).abs() < 1e-12, "{back:?} vs {f:?}");
         }

@@ -103,10 +103,12 @@ fn planner_like_bang_bang_is_tracked_within_bounds() {
 
 #[test]
 fn paper_gains_remain_available_and_track_a_gentle_circle() {
-    let mut cfg = TrackConfig::default();
-    cfg.controller = SmcConfig {
-        gains: SmcGains::PAPER,
-        ..SmcConfig::default()
+    let cfg = TrackConfig {
+        controller: SmcConfig {
+            gains: SmcGains::PAPER,
+            ..SmcConfig::default()
+        },
+        ..TrackConfig::default()
     };
     let circle = arc([0.0, 0.0], 1.0, 0.0, TAU, 10.0, 0.2);
     let f = fly(&[reference(&circle)], &cfg, &mut |_| {});
