@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 
 use crate::planner::cohesion;
+use crate::planner::figures;
 use crate::planner::plan::{self, Plan};
 use crate::planner::svg;
 use crate::scenario::Scenario;
@@ -23,6 +24,10 @@ pub struct PlanArgs {
     /// Write a drawing of the map, corridors and paths to this SVG file.
     #[arg(long, value_name = "FILE")]
     pub svg: Option<PathBuf>,
+    /// Write the paper-style figures of the optimized plan into this directory:
+    /// NAME-trajectories.svg (figs. 7/9) and NAME-errors.svg (figs. 8/10).
+    #[arg(long, value_name = "DIR")]
+    pub figures: Option<PathBuf>,
     /// Stop after the search stage (paths and corridors, no trajectory optimization).
     #[arg(long)]
     pub search_only: bool,
@@ -71,6 +76,29 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
         }
     }
 
+    if let Some(m) = &plan.metrics {
+        println!(
+            "min separation {:.3} m, min obstacle clearance {:.3} m, max |a| {:.3} m/s²",
+            m.min_separation, m.min_obstacle_clearance, m.max_abs_accel
+        );
+        for p in &m.pairs {
+            println!(
+                "  pair {}-{}: position error {:.4} ± {:.4} m, angle error {:.3} ± {:.3}°",
+                p.i, p.j, p.pos_err_mean, p.pos_err_std, p.ang_err_mean_deg, p.ang_err_std_deg
+            );
+        }
+    }
+    if let Some(dir) = &args.figures
+        && let Some((trajectories, errors)) = figures::plan_figures(&plan, &scenario)
+    {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        for (suffix, svg) in [("trajectories", trajectories), ("errors", errors)] {
+            let path = dir.join(format!("{}-{suffix}.svg", plan.scenario));
+            std::fs::write(&path, svg)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            println!("wrote {}", path.display());
+        }
+    }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&plan).context("serializing the plan")?;
         std::fs::write(path, text + "\n")

@@ -7,9 +7,10 @@
 use std::fmt::Write as _;
 
 use crate::planner::geometry::{CenterPose, Rect, Vec2};
-use crate::planner::metrics::PairSeries;
+use crate::planner::metrics::{PairSeries, plan_errors};
+use crate::planner::plan::Plan;
 use crate::planner::trajectory::TrajectorySample;
-use crate::scenario::MapSpec;
+use crate::scenario::{MapSpec, Scenario};
 
 /// One UAV as the trajectory figure draws it.
 pub struct FigureDrone<'a> {
@@ -34,6 +35,26 @@ pub fn snapshot_indices(last: usize) -> Vec<usize> {
     ks.sort_unstable();
     ks.dedup();
     ks
+}
+
+/// Both figures for a plan with trajectories: (figs. 7/9 trajectories, figs. 8/10 errors);
+/// `None` before optimization.
+pub fn plan_figures(plan: &Plan, scenario: &Scenario) -> Option<(String, String)> {
+    if plan.drones.iter().any(|d| d.trajectory.is_empty()) {
+        return None;
+    }
+    let drones: Vec<FigureDrone<'_>> = plan
+        .drones
+        .iter()
+        .map(|d| FigureDrone {
+            id: d.id,
+            trajectory: &d.trajectory,
+            corridors: &d.corridors,
+        })
+        .collect();
+    let trajectories = trajectories_svg(&plan.scenario, &plan.map, &plan.center, &drones);
+    let errors = errors_svg(&plan.scenario, &plan_errors(plan, scenario), plan.dt);
+    Some((trajectories, errors))
 }
 
 /// A distinct, legible colour for drone `i` of `n`.

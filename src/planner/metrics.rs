@@ -12,9 +12,10 @@
 use serde::{Deserialize, Serialize};
 
 use crate::planner::geometry::{CenterPose, Vec2, rotation};
-use crate::planner::optimize::SolveReport;
+use crate::planner::optimize::{SolveReport, StageOutput};
+use crate::planner::plan::Plan;
 use crate::planner::trajectory::TrajectorySample;
-use crate::scenario::MapSpec;
+use crate::scenario::{MapSpec, Scenario};
 
 /// Table 2's row for one pair; `i` and `j` are drone ids, i before j in formation order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -42,6 +43,9 @@ pub struct PlanMetrics {
     pub max_abs_accel: f64,
     /// Per UAV, how the optimization went.
     pub solver: Vec<SolveReport>,
+    /// When the first horizon was infeasible and a longer one was used: the first L.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_repaired_from: Option<usize>,
 }
 
 /// The formation error of one pair at every sample (figures 8 and 10).
@@ -143,7 +147,71 @@ pub fn plan_metrics(
             .map(|s| s.a[0].abs().max(s.a[1].abs()))
             .fold(0.0, f64::max),
         solver,
+        horizon_repaired_from: None,
     }
+}
+
+/// Puts the optimization stage's trajectories on the plan (whose center, paths and
+/// corridors must be the ones optimized) and computes its metrics.
+pub fn attach(plan: &mut Plan, scenario: &Scenario, stage: StageOutput) {
+    let mut reports = Vec::with_capacity(stage.solutions.len());
+    for (drone, solution) in plan.drones.iter_mut().zip(stage.solutions) {
+        drone.trajectory = solution.trajectory;
+        reports.push(solution.report);
+    }
+    let shape: Vec<Vec2> = scenario
+        .formation
+        .shape
+        .iter()
+        .map(|f| Vec2::new(f[0], f[1]))
+        .collect();
+    let ids: Vec<u32> = plan.drones.iter().map(|d| d.id).collect();
+    let trajectories: Vec<&[TrajectorySample]> = plan
+        .drones
+        .iter()
+        .map(|d| d.trajectory.as_slice())
+        .collect();
+    let flown = Flown {
+        ids: &ids,
+        trajectories: &trajectories,
+    };
+    let mut metrics = plan_metrics(
+        &flown,
+        &shape,
+        scenario.formation.start_heading,
+        &plan.center,
+        &plan.map,
+        reports,
+    );
+    if stage.points_used != stage.points_searched {
+        metrics.horizon_repaired_from = Some(stage.points_searched.saturating_sub(1));
+    }
+    plan.metrics = Some(metrics);
+}
+
+/// Per-sample formation errors of a plan with trajectories (for figures 8 and 10).
+pub fn plan_errors(plan: &Plan, scenario: &Scenario) -> Vec<PairSeries> {
+    let shape: Vec<Vec2> = scenario
+        .formation
+        .shape
+        .iter()
+        .map(|f| Vec2::new(f[0], f[1]))
+        .collect();
+    let ids: Vec<u32> = plan.drones.iter().map(|d| d.id).collect();
+    let trajectories: Vec<&[TrajectorySample]> = plan
+        .drones
+        .iter()
+        .map(|d| d.trajectory.as_slice())
+        .collect();
+    formation_errors(
+        &Flown {
+            ids: &ids,
+            trajectories: &trajectories,
+        },
+        &shape,
+        scenario.formation.start_heading,
+        &plan.center,
+    )
 }
 
 /// The point of segment [a, b] closest to the origin.

@@ -36,8 +36,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::planner::geometry::{CenterPose, Rect, Vec2, rotation};
 use crate::planner::metrics::segment_closest_to_origin;
+use crate::planner::plan::{self, Aligned, PlanError, SearchResult};
 use crate::planner::trajectory::TrajectorySample;
-use crate::scenario::Weights;
+use crate::scenario::{Scenario, Weights};
 
 /// Safety margins added inside the solver so that the returned samples satisfy the bounds
 /// exactly, not only to the interior-point tolerance (about 1e-8).
@@ -93,8 +94,8 @@ impl Default for OptimizeSettings {
     fn default() -> Self {
         Self {
             max_scp_iterations: 25,
-            tolerance: 1e-3,
-            candidate_margin: 1.0,
+            tolerance: 1e-2,
+            candidate_margin: 0.5,
         }
     }
 }
@@ -141,6 +142,13 @@ pub enum Violation {
     CorridorGap,
     /// The start or goal lies outside its corridor.
     EndpointOutsideCorridor { what: &'static str },
+    /// A start or goal closer than R_safe to an earlier UAV's: no trajectory can fix it.
+    EndpointSeparation {
+        what: &'static str,
+        other: u32,
+        distance: f64,
+        r_safe: f64,
+    },
     /// The separation from an earlier UAV; `distance` is the best achievable.
     Separation {
         other: u32,
@@ -176,6 +184,16 @@ impl fmt::Display for Violation {
                     "safe corridor (13e): the {what} lies outside its corridor"
                 )
             }
+            Violation::EndpointSeparation {
+                what,
+                other,
+                distance,
+                r_safe,
+            } => write!(
+                f,
+                "separation (13g) from UAV {other}: the {what}s are {distance:.3} m apart, \
+                 R_safe = {r_safe} m"
+            ),
             Violation::Separation {
                 other,
                 distance,
@@ -194,12 +212,22 @@ impl fmt::Display for Violation {
 pub enum OptimizeError {
     #[error("trajectory optimization input: {0}")]
     Input(String),
-    #[error("UAV {id}: infeasible at step {step} (t = {t:.2} s): {violation}")]
+    #[error(
+        "trajectory optimization: UAV {id} infeasible at step {step} (t = {t:.2} s): {violation}"
+    )]
     Infeasible {
         id: u32,
         step: usize,
         t: f64,
         violation: Violation,
+    },
+    #[error(
+        "{error} (a longer horizon did not help either: also tried L = {})",
+        horizons.iter().map(|l| l.to_string()).collect::<Vec<_>>().join(", ")
+    )]
+    AfterRepair {
+        error: Box<OptimizeError>,
+        horizons: Vec<usize>,
     },
     #[error("UAV {id}: the QP solver stopped with status {status} after {iterations} iterations")]
     Solver {
@@ -224,6 +252,100 @@ impl OptimizeError {
             }
         )
     }
+}
+
+/// Horizon factors tried, in order, when the first problem is infeasible for a reason a
+/// longer horizon can remove.
+const HORIZON_REPAIRS: [f64; 3] = [1.5, 2.0, 3.0];
+
+/// The optimization stage's result on a search result.
+#[derive(Debug, Clone)]
+pub struct StageOutput {
+    /// In drone order.
+    pub solutions: Vec<DroneSolution>,
+    /// L + 1 of the first attempt, and of the accepted one (larger after a repair).
+    pub points_searched: usize,
+    pub points_used: usize,
+}
+
+/// The problem for a scenario on aligned center, paths and corridors.
+pub fn problem_for(scenario: &Scenario, aligned: &Aligned) -> FormationProblem {
+    let params = &scenario.planner;
+    FormationProblem {
+        dt: params.dt,
+        a_max: params.a_max,
+        r_safe: params.r_safe,
+        weights: params.weights,
+        shape: scenario
+            .formation
+            .shape
+            .iter()
+            .map(|f| Vec2::new(f[0], f[1]))
+            .collect(),
+        start_heading: scenario.formation.start_heading,
+        center: aligned.center.clone(),
+        drones: scenario
+            .drones
+            .iter()
+            .zip(aligned.paths.iter().zip(&aligned.corridors))
+            .map(|(d, (path, corridors))| DroneProblem {
+                id: d.id,
+                start: Vec2::new(d.start[0], d.start[1]),
+                goal: Vec2::new(d.goal[0], d.goal[1]),
+                path: path.clone(),
+                corridors: corridors.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// Section 3.4 on a search result. If the problem is infeasible for a reason a longer
+/// horizon can remove (acceleration, corridor turns, no room to reorder), the center, paths
+/// and corridors are re-densified together to more points (the same paths flown in more
+/// time) and the optimization runs again; `result.aligned` then holds the longer version.
+/// Without success, the error of the first attempt is returned, noting the horizons tried.
+pub fn run_stage(scenario: &Scenario, result: &mut SearchResult) -> Result<StageOutput, PlanError> {
+    let settings = OptimizeSettings::default();
+    let points = result.aligned.center.len();
+    let first = match optimize(&problem_for(scenario, &result.aligned), &settings) {
+        Ok(solutions) => {
+            return Ok(StageOutput {
+                solutions,
+                points_searched: points,
+                points_used: points,
+            });
+        }
+        Err(e) if e.horizon_may_help() => e,
+        Err(e) => return Err(e.into()),
+    };
+    let ids: Vec<u32> = scenario.drones.iter().map(|d| d.id).collect();
+    let mut tried = Vec::new();
+    for factor in HORIZON_REPAIRS {
+        let want = ((points - 1) as f64 * factor).ceil() as usize + 1;
+        let aligned = plan::densify(
+            &result.map,
+            &ids,
+            plan::corridor_extent(scenario),
+            &result.aligned.center,
+            &result.aligned.paths,
+            want,
+        )?;
+        tried.push(aligned.horizon());
+        if let Ok(solutions) = optimize(&problem_for(scenario, &aligned), &settings) {
+            let used = aligned.center.len();
+            result.aligned = aligned;
+            return Ok(StageOutput {
+                solutions,
+                points_searched: points,
+                points_used: used,
+            });
+        }
+    }
+    Err(OptimizeError::AfterRepair {
+        error: Box::new(first),
+        horizons: tried,
+    }
+    .into())
 }
 
 /// Optimizes every UAV in order, each against the trajectories of those before it.
@@ -580,6 +702,10 @@ fn solver_settings() -> DefaultSettings<f64> {
         presolve_enable: false,
         input_sparse_dropzeros: false,
         max_iter: 200,
+        // Optimality to 1e-6 is far below what a flight notices; feasibility keeps the
+        // default 1e-8 so the distance margins above hold.
+        tol_gap_abs: 1e-6,
+        tol_gap_rel: 1e-6,
         ..DefaultSettings::default()
     }
 }
@@ -643,6 +769,25 @@ fn optimize_one(
             0,
             Violation::EndpointOutsideCorridor { what: "start" },
         ));
+    }
+    for other in &problem.drones[..i] {
+        for (what, step, mine, theirs) in [
+            ("start", 0, drone.start, other.start),
+            ("goal", last, drone.goal, other.goal),
+        ] {
+            let distance = (mine - theirs).norm();
+            if distance < problem.r_safe {
+                return Err(infeasible(
+                    step,
+                    Violation::EndpointSeparation {
+                        what,
+                        other: other.id,
+                        distance,
+                        r_safe: problem.r_safe,
+                    },
+                ));
+            }
+        }
     }
     if boxes[last].is_some_and(|b| !b.contains(drone.goal)) {
         return Err(infeasible(

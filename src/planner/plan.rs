@@ -41,6 +41,9 @@ pub struct Plan {
     /// Wall time per stage, ms (`map`, `hybrid_astar`, `swarm_astar`, `reallocation`,
     /// `corridors`, `search`, and later stages under their own names).
     pub timing_ms: BTreeMap<String, f64>,
+    /// Table 2's formation errors and the safety margins, once trajectories exist.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub metrics: Option<crate::planner::metrics::PlanMetrics>,
 }
 
 /// One drone's part of a plan.
@@ -51,6 +54,9 @@ pub struct DronePlan {
     pub path: Vec<[f64; 2]>,
     /// The safe corridor of each path point, `[xmin, ymin, xmax, ymax]`, L + 1 boxes.
     pub corridors: Vec<Rect>,
+    /// The optimized trajectory, one sample per path point (empty before optimization).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub trajectory: Vec<crate::planner::trajectory::TrajectorySample>,
 }
 
 /// Why no plan could be made. Each names the drone (by id) or the stage at fault.
@@ -90,6 +96,8 @@ pub enum PlanError {
         "drone {id}: path point {k} has no safe corridor (closer than safe_distance to an obstacle)"
     )]
     NoCorridor { id: u32, k: usize },
+    #[error(transparent)]
+    Optimize(#[from] crate::planner::optimize::OptimizeError),
 }
 
 /// The search half's output: everything the optimization stage starts from.
@@ -409,6 +417,7 @@ impl Plan {
                 id: d.id,
                 path: path.iter().map(|p| [p.x, p.y]).collect(),
                 corridors: corridors.clone(),
+                trajectory: Vec::new(),
             })
             .collect();
         Plan {
@@ -418,6 +427,7 @@ impl Plan {
             center: result.aligned.center.clone(),
             drones,
             timing_ms: result.timing_ms.clone(),
+            metrics: None,
         }
     }
 
@@ -433,8 +443,12 @@ pub fn plan(scenario: &Scenario) -> Result<Plan, PlanError> {
 }
 
 /// The stages after the search, on its result.
-pub fn plan_from(scenario: &Scenario, result: SearchResult) -> Result<Plan, PlanError> {
-    // ── Optimization stage (section 3.4) plugs in here: from `result` (and `densify` for a
-    // longer horizon) to per-drone trajectories and metrics on the plan.
-    Ok(Plan::from_search(scenario, &result))
+pub fn plan_from(scenario: &Scenario, mut result: SearchResult) -> Result<Plan, PlanError> {
+    // Optimization (section 3.4); it may re-densify `result.aligned` to a longer horizon.
+    let t = Instant::now();
+    let stage = crate::planner::optimize::run_stage(scenario, &mut result)?;
+    result.timing_ms.insert("optimize".to_owned(), ms_since(t));
+    let mut plan = Plan::from_search(scenario, &result);
+    crate::planner::metrics::attach(&mut plan, scenario, stage);
+    Ok(plan)
 }

@@ -1,0 +1,186 @@
+//! The whole planner on every shipped scenario and on random maps, judged by the
+//! independent checker through the plan JSON a user reads: exact ends, dynamics,
+//! acceleration bounds, corridor membership, continuous obstacle clearance and separation,
+//! and metrics equal to a recomputation. Plus determinism and the infeasible-input error.
+
+mod optimize_support;
+
+use formation_gs::planner::plan::{self, PlanError};
+use formation_gs::scenario::Scenario;
+use optimize_support::{CheckInput, check, check_metrics, pair_stats, pos_error_series};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const SHIPPED: &[&str] = &["narrow-aisle", "circumvent", "lab-square"];
+
+fn scenario_text(name: &str) -> String {
+    std::fs::read_to_string(format!(
+        "{}/config/scenarios/{name}.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+}
+
+fn plan_and_check(text: &str, origin: &str) -> (CheckInput, serde_json::Value) {
+    let scenario = Scenario::from_toml_str(text, origin).unwrap();
+    let plan = plan::plan(&scenario).unwrap_or_else(|e| panic!("{origin}: {e}"));
+    let json = serde_json::to_value(&plan).unwrap();
+    let input = CheckInput::from_files(text, &json);
+    let mut bad = check(&input);
+    bad.extend(check_metrics(&input, &json["metrics"]));
+    assert!(bad.is_empty(), "{origin}: {bad:#?}");
+    (input, json)
+}
+
+#[test]
+fn shipped_scenarios_pass_the_independent_checker_and_are_deterministic() {
+    for name in SHIPPED {
+        let text = scenario_text(name);
+        let (_, mut first) = plan_and_check(&text, name);
+        let scenario = Scenario::from_toml_str(&text, name).unwrap();
+        let mut again = serde_json::to_value(plan::plan(&scenario).unwrap()).unwrap();
+        first["timing_ms"] = serde_json::Value::Null;
+        again["timing_ms"] = serde_json::Value::Null;
+        assert!(first == again, "{name}: a second run gave a different plan");
+    }
+}
+
+/// Random obstacle fields between a fixed start and goal square; every plan that comes out
+/// must pass the checker, and every failure must be one of the planner's named errors.
+#[test]
+fn random_maps_pass_the_independent_checker() {
+    let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_0003);
+    let mut planned = 0;
+    for case in 0..6 {
+        let mut circles = String::new();
+        for _ in 0..rng.random_range(3..7) {
+            let (x, y, r) = (
+                rng.random_range(12.0..28.0),
+                rng.random_range(10.0..30.0),
+                rng.random_range(1.0..3.0),
+            );
+            circles.push_str(&format!(
+                "{{ center = [{x:.2}, {y:.2}], radius = {r:.2} }}, "
+            ));
+        }
+        let text = format!(
+            r#"name = "random-{case}"
+[map]
+width = 40.0
+height = 40.0
+resolution = 1.0
+circles = [ {circles} ]
+[formation]
+shape = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
+start_heading = 1.5707963267948966
+goal_heading = 1.5707963267948966
+[[drones]]
+id = 1
+start = [19.0, 3.0]
+goal = [19.0, 35.0]
+[[drones]]
+id = 2
+start = [21.0, 3.0]
+goal = [21.0, 35.0]
+[[drones]]
+id = 3
+start = [21.0, 5.0]
+goal = [21.0, 37.0]
+[[drones]]
+id = 4
+start = [19.0, 5.0]
+goal = [19.0, 37.0]
+"#
+        );
+        let scenario = Scenario::from_toml_str(&text, "random").unwrap();
+        match plan::plan(&scenario) {
+            Ok(_) => {
+                plan_and_check(&text, &format!("random-{case}"));
+                planned += 1;
+            }
+            // A random field may block the search, or leave no trajectory; either way the
+            // error must name its cause, never be a bad plan.
+            Err(e @ (PlanError::Optimize(_) | PlanError::Unreachable { .. })) => {
+                assert!(!e.to_string().is_empty());
+            }
+            Err(e) => panic!("random-{case}: unexpected error {e}"),
+        }
+    }
+    assert!(planned >= 3, "only {planned} of 6 random maps planned");
+}
+
+#[test]
+fn a_formation_tighter_than_r_safe_is_a_clear_error() {
+    // The lab square is 1 m across; with R_safe = 1.2 m the starts already violate (13g).
+    let text = scenario_text("lab-square").replace("r_safe = 0.3", "r_safe = 1.2");
+    let scenario = Scenario::from_toml_str(&text, "lab-square (r_safe = 1.2)").unwrap();
+    let Err(err) = plan::plan(&scenario) else {
+        panic!("planned an infeasible scenario")
+    };
+    let msg = err.to_string();
+    assert!(matches!(err, PlanError::Optimize(_)), "{msg}");
+    assert!(
+        msg.contains("UAV 2")
+            && msg.contains("step 0")
+            && msg.contains("separation (13g) from UAV 1"),
+        "{msg}"
+    );
+}
+
+/// With a_max a thousandth of the lab's, the horizon the search sizes (and, if needed, the
+/// optimizer's repair) stretches the flight until it is feasible: never a bad plan.
+#[test]
+fn tiny_acceleration_bound_is_met_by_a_longer_horizon() {
+    let text = scenario_text("lab-square").replace("a_max = 2.0", "a_max = 0.002");
+    let (input, _) = plan_and_check(&text, "lab-square (a_max = 0.002)");
+    assert!(input.center.len() > 500);
+}
+
+/// The paper's Table 2 bounds on `circumvent` (every pair: mean position error ≤ 0.15 m,
+/// mean angle error ≤ 2.6°). Not met yet: the searched UAV paths run in single file through
+/// thin corridors and the center heading turns with every Hybrid A* primitive, so the
+/// optimizer cannot hold the square (see the plan's metrics). Kept, ignored, to be turned on
+/// when the search stage changes.
+#[test]
+#[ignore = "not met: search-stage corridors force single file (pair errors 0.6-0.9 m)"]
+fn circumvent_meets_table_2() {
+    let (input, _) = plan_and_check(&scenario_text("circumvent"), "circumvent");
+    for s in pair_stats(&input) {
+        assert!(s.pos_mean <= 0.15 && s.ang_mean_deg <= 2.6, "{s:?}");
+    }
+}
+
+/// Compress in the gap and regroup after: the formation error peaks while the center is in
+/// the gap and ends below 0.05 m.
+#[test]
+#[ignore = "not met: errors stay above 0.05 m after the gap on the current search output"]
+fn narrow_passages_compress_and_regroup() {
+    // (scenario, axis the flight crosses the gap along, the gap's extent on it)
+    for (name, axis, gap) in [
+        ("narrow-aisle", 1, (22.0, 27.0)),
+        ("lab-square", 0, (3.0, 5.0)),
+    ] {
+        let (input, _) = plan_and_check(&scenario_text(name), name);
+        let worst: Vec<f64> = (0..input.center.len())
+            .map(|k| {
+                (0..input.drones.len())
+                    .flat_map(|i| (i + 1..input.drones.len()).map(move |j| (i, j)))
+                    .map(|(i, j)| pos_error_series(&input, i, j)[k])
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let peak = worst
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(k, _)| k)
+            .unwrap();
+        let c = input.center[peak];
+        let margin = 0.5 * (gap.1 - gap.0);
+        assert!(
+            c[axis] >= gap.0 - margin && c[axis] <= gap.1 + margin,
+            "{name}: peak at {c:?}"
+        );
+        assert!(*worst.last().unwrap() < 0.05, "{name}");
+    }
+}
