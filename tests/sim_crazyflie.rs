@@ -326,6 +326,13 @@ async fn emergency_stop_latches_until_reboot() {
         assert_eq!(bench.arm(i, true).await, (false, false));
         assert!(bench.state(i).await.is_locked());
     }
+    // Only a reboot clears it. (A rebooted Crazyflie has safelink off until the host redoes
+    // the handshake, so replies are not read here: flying again is the evidence.)
+    bench.drone(0).reboot();
+    bench.run(0.2).await;
+    bench.takeoff(0, 0.5, 1.0).await;
+    bench.run(1.5).await;
+    assert!((bench.pose(0).position.z - 0.5).abs() < 0.02);
 }
 
 #[tokio::test]

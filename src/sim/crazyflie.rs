@@ -234,6 +234,23 @@ impl SimCrazyflie {
         }
     }
 
+    /// Power-cycles the drone where it lies: the firmware starts over (supervisor, commander,
+    /// planner, estimate, log blocks, safelink, emergency stops all reset) while the airframe,
+    /// its battery and the simulated clock carry on. What clears a locked supervisor.
+    pub fn reboot(&self) {
+        let mut fw = self.lock();
+        let mut config = fw.config;
+        let state = fw.quad.state;
+        config.initial_position = state.position.into();
+        config.initial_yaw = state.attitude.z;
+        let mut fresh = Firmware::new(config);
+        fresh.tick = fw.tick;
+        fresh.quad.state = QuadState::at_rest(state.position, state.attitude.z);
+        fresh.battery = fw.battery.clone();
+        fresh.counters = fw.counters;
+        *fw = fresh;
+    }
+
     /// Runs the firmware loop for `dt`.
     pub fn step(&self, dt: Duration) {
         let t = self.time() + dt;
