@@ -4,3 +4,4 @@
 pub mod mocap;
 pub mod plan;
 pub mod radio;
+pub mod simulate;
