@@ -54,6 +54,14 @@ fn check(r: &SimulationReport) {
             f.pos_err_mean,
             q.pos_err_mean
         );
+        assert!(
+            (f.ang_err_mean_deg - q.ang_err_mean_deg).abs() <= 0.2 * q.ang_err_mean_deg,
+            "pair {}–{}: flown {}° vs plan {}°",
+            f.i,
+            f.j,
+            f.ang_err_mean_deg,
+            q.ang_err_mean_deg
+        );
     }
 }
 
