@@ -56,7 +56,10 @@ fn refused(dir: &Path, name: &str, text: &str, needles: &[&str]) {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{name}: {stderr}");
     assert!(!stderr.contains("panicked"), "{name}: {stderr}");
-    assert!(stderr.contains(&file), "{name}: message does not name the file: {stderr}");
+    assert!(
+        stderr.contains(&file),
+        "{name}: message does not name the file: {stderr}"
+    );
     for n in needles {
         assert!(stderr.contains(n), "{name}: message lacks {n:?}: {stderr}");
     }
@@ -67,7 +70,11 @@ fn the_good_scenario_plans() {
     let dir = scratch("good");
     let file = write(&dir, "good.toml", GOOD);
     let out = plan(&[&file, "--search-only"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
@@ -98,10 +105,24 @@ fn bad_input_is_refused_with_a_message_naming_the_field() {
         &GOOD.replace("max = [8.0, 13.0]", "max = [12.0, 13.0]"),
         &["no path"],
     );
+    // Drone 2's goal boxed in by four thin walls: the center can get there, drone 2 cannot.
+    refused(
+        &dir,
+        "drone-unreachable.toml",
+        &GOOD.replace("goal = [11.0, 18.0]", "goal = [13.0, 18.0]").replace(
+            "rects = [",
+            "rects = [ { min = [12.2, 17.2], max = [13.8, 17.4] }, { min = [12.2, 18.6], max = [13.8, 18.8] }, \
+             { min = [12.2, 17.2], max = [12.4, 18.8] }, { min = [13.6, 17.2], max = [13.8, 18.8] },",
+        ),
+        &["drone 2", "unreachable"],
+    );
     refused(
         &dir,
         "shape-count.toml",
-        &GOOD.replace("[[0.0, 0.0], [2.0, 0.0]]", "[[0.0, 0.0], [2.0, 0.0], [1.0, 1.0]]"),
+        &GOOD.replace(
+            "[[0.0, 0.0], [2.0, 0.0]]",
+            "[[0.0, 0.0], [2.0, 0.0], [1.0, 1.0]]",
+        ),
         &["formation.shape", "3 points", "2 drones"],
     );
     refused(
@@ -160,11 +181,16 @@ fn json_and_svg_hold_the_plan() {
     let svg = dir.join("lab.svg").display().to_string();
     let out = plan(&[&scenario, "--search-only", "--json", &json, "--svg", &svg]);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(stdout.contains("cohesion"), "{stdout}");
     assert!(stdout.contains("α2 = 0"), "{stdout}");
 
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(v["scenario"], "lab-square");
     assert_eq!(v["dt"], 0.25);
     let center = v["center"].as_array().unwrap();
@@ -182,13 +208,22 @@ fn json_and_svg_hold_the_plan() {
         assert_eq!(corridors.len(), len);
         assert_eq!(corridors[0].as_array().unwrap().len(), 4);
     }
-    for stage in ["map", "hybrid_astar", "swarm_astar", "reallocation", "corridors"] {
+    for stage in [
+        "map",
+        "hybrid_astar",
+        "swarm_astar",
+        "reallocation",
+        "corridors",
+    ] {
         assert!(v["timing_ms"][stage].is_f64(), "timing_ms lacks {stage}");
     }
 
     let svg = std::fs::read_to_string(&svg).unwrap();
     assert!(svg.starts_with("<svg"));
-    assert_eq!(svg.matches("<circle").count() >= 2, true);
-    assert!(svg.contains("stroke-dasharray"), "the center path is drawn dashed");
+    assert!(svg.matches("<circle").count() >= 2, "both cylinders are drawn");
+    assert!(
+        svg.contains("stroke-dasharray"),
+        "the center path is drawn dashed"
+    );
     assert!(svg.trim_end().ends_with("</svg>"));
 }

@@ -10,7 +10,10 @@ use rand::{RngExt, SeedableRng};
 const SCENARIOS: [&str; 4] = ["narrow-aisle", "circumvent", "lab-square", "swarm16"];
 
 fn load(name: &str) -> Scenario {
-    let path = format!("{}/config/scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/config/scenarios/{name}.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
     Scenario::load(&path).unwrap()
 }
 
@@ -33,8 +36,11 @@ fn every_shipped_scenario_searches_to_equal_lengths_and_stays_cohesive() {
         let first = a.center[0];
         let last = a.center[len - 1];
         assert_eq!(first.heading, s.formation.start_heading, "{name}");
-        let turn = (last.heading - s.formation.goal_heading).rem_euclid(std::f64::consts::TAU);
-        assert!(turn < 1e-9 || turn > std::f64::consts::TAU - 1e-9, "{name}");
+        // The distance of the end heading from ω_g, modulo 2π.
+        let off = (last.heading - s.formation.goal_heading + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        assert!(off.abs() < 1e-9, "{name}: ends at heading {}", last.heading);
 
         let c = cohesion::compare(&s, &r).unwrap();
         assert_eq!(
@@ -47,7 +53,10 @@ fn every_shipped_scenario_searches_to_equal_lengths_and_stays_cohesive() {
         // Plain A* splits the swarm around some obstacle on every scenario but the lab,
         // whose gap is the only way through for everyone.
         if name != "lab-square" {
-            assert!(c.plain.split_count() >= 1, "{name}: plain A* stayed cohesive");
+            assert!(
+                c.plain.split_count() >= 1,
+                "{name}: plain A* stayed cohesive"
+            );
         }
     }
 }
@@ -76,10 +85,26 @@ fn starts_and_goals_stand_in_the_formation_shape() {
             let f0 = s.formation.shape[0];
             let rel = nalgebra::Vector2::new(f[0] - f0[0], f[1] - f0[1]);
             let at_goal = rot * rel;
-            assert!((d.start[0] - s1[0] - rel.x).abs() < 1e-9, "{name} drone {}", d.id);
-            assert!((d.start[1] - s1[1] - rel.y).abs() < 1e-9, "{name} drone {}", d.id);
-            assert!((d.goal[0] - g1[0] - at_goal.x).abs() < 1e-9, "{name} drone {}", d.id);
-            assert!((d.goal[1] - g1[1] - at_goal.y).abs() < 1e-9, "{name} drone {}", d.id);
+            assert!(
+                (d.start[0] - s1[0] - rel.x).abs() < 1e-9,
+                "{name} drone {}",
+                d.id
+            );
+            assert!(
+                (d.start[1] - s1[1] - rel.y).abs() < 1e-9,
+                "{name} drone {}",
+                d.id
+            );
+            assert!(
+                (d.goal[0] - g1[0] - at_goal.x).abs() < 1e-9,
+                "{name} drone {}",
+                d.id
+            );
+            assert!(
+                (d.goal[1] - g1[1] - at_goal.y).abs() < 1e-9,
+                "{name} drone {}",
+                d.id
+            );
         }
     }
 }
