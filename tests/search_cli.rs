@@ -220,7 +220,10 @@ fn json_and_svg_hold_the_plan() {
 
     let svg = std::fs::read_to_string(&svg).unwrap();
     assert!(svg.starts_with("<svg"));
-    assert!(svg.matches("<circle").count() >= 2, "both cylinders are drawn");
+    assert!(
+        svg.matches("<circle").count() >= 2,
+        "both cylinders are drawn"
+    );
     assert!(
         svg.contains("stroke-dasharray"),
         "the center path is drawn dashed"
