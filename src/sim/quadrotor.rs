@@ -173,23 +173,46 @@ impl Trig {
     }
 }
 
+/// What one RK4 step needs of the parameters and the held wrench, with the divisions done
+/// once per step instead of once per stage.
+struct StepConstants {
+    /// F/m, m/s².
+    f_m: f64,
+    gravity: f64,
+    /// τ_i / I_i, rad/s².
+    tau_i: [f64; 3],
+    /// (I_y − I_z)/I_x, (I_z − I_x)/I_y, (I_x − I_y)/I_z.
+    gyro: [f64; 3],
+}
+
+impl StepConstants {
+    fn new(p: &CrazyflieParams, w: &Wrench) -> Self {
+        let [ix, iy, iz] = p.inertia;
+        Self {
+            f_m: w.thrust / p.mass,
+            gravity: p.gravity,
+            tau_i: [w.torque.x / ix, w.torque.y / iy, w.torque.z / iz],
+            gyro: [(iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz],
+        }
+    }
+}
+
 /// The time derivative of the state under a constant wrench: eqs. (1a–1f), with the trig of
 /// the state's attitude given.
-fn derivative(p: &CrazyflieParams, s: &QuadState, w: &Wrench, t: &Trig) -> QuadState {
+fn derivative(k: &StepConstants, s: &QuadState, t: &Trig) -> QuadState {
     let [sphi, sth, spsi] = t.s;
     let [cphi, cth, cpsi] = t.c;
-    let f_m = w.thrust / p.mass;
+    let f_m = k.f_m;
     let accel = Vector3::new(
         (cpsi * sth * cphi + spsi * sphi) * f_m,
         (spsi * sth * cphi - cpsi * sphi) * f_m,
-        cphi * cth * f_m - p.gravity,
+        cphi * cth * f_m - k.gravity,
     );
-    let [ix, iy, iz] = p.inertia;
     let r = &s.attitude_rate;
     let ang_accel = Vector3::new(
-        (w.torque.x + r.y * r.z * (iy - iz)) / ix,
-        (w.torque.y + r.x * r.z * (iz - ix)) / iy,
-        (w.torque.z + r.x * r.y * (ix - iy)) / iz,
+        k.tau_i[0] + r.y * r.z * k.gyro[0],
+        k.tau_i[1] + r.x * r.z * k.gyro[1],
+        k.tau_i[2] + r.x * r.y * k.gyro[2],
     );
     QuadState {
         position: s.velocity,
@@ -212,14 +235,15 @@ fn advance(s: &QuadState, d: &QuadState, h: f64) -> QuadState {
 /// One classical Runge–Kutta step of length `dt` with the wrench held constant (the motors
 /// are commanded at the controller rate and hold their force between commands).
 pub fn rk4_step(p: &CrazyflieParams, s: &QuadState, w: &Wrench, dt: f64) -> QuadState {
+    let c = StepConstants::new(p, w);
     let t1 = Trig::of(&s.attitude);
-    let k1 = derivative(p, s, w, &t1);
+    let k1 = derivative(&c, s, &t1);
     let s2 = advance(s, &k1, dt / 2.0);
-    let k2 = derivative(p, &s2, w, &Trig::near(&t1, &s.attitude, &s2.attitude));
+    let k2 = derivative(&c, &s2, &Trig::near(&t1, &s.attitude, &s2.attitude));
     let s3 = advance(s, &k2, dt / 2.0);
-    let k3 = derivative(p, &s3, w, &Trig::near(&t1, &s.attitude, &s3.attitude));
+    let k3 = derivative(&c, &s3, &Trig::near(&t1, &s.attitude, &s3.attitude));
     let s4 = advance(s, &k3, dt);
-    let k4 = derivative(p, &s4, w, &Trig::near(&t1, &s.attitude, &s4.attitude));
+    let k4 = derivative(&c, &s4, &Trig::near(&t1, &s.attitude, &s4.attitude));
     let sum = |a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>, d: &Vector3<f64>| {
         (a + (b + c) * 2.0 + d) * (dt / 6.0)
     };

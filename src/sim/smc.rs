@@ -267,8 +267,11 @@ impl SmcController {
             uy *= u_max / u_norm;
         }
         let (spsi, cpsi) = psi.sin_cos();
-        let phi_d = (ux * spsi - uy * cpsi).clamp(-1.0, 1.0).asin();
-        let theta_d = ((ux * cpsi + uy * spsi) / phi_d.cos())
+        let sin_phi_d = (ux * spsi - uy * cpsi).clamp(-1.0, 1.0);
+        let phi_d = sin_phi_d.asin();
+        // |φ_d| < π/2, so cos φ_d = √(1 − sin² φ_d), at least cos(max_tilt) > 0.
+        let cos_phi_d = (1.0 - sin_phi_d * sin_phi_d).sqrt();
+        let theta_d = ((ux * cpsi + uy * spsi) / cos_phi_d)
             .clamp(-1.0, 1.0)
             .asin();
         self.desired_attitude = Vector3::new(phi_d, theta_d, setpoint.yaw);
