@@ -137,12 +137,8 @@ fn tiny_acceleration_bound_is_met_by_a_longer_horizon() {
 }
 
 /// The paper's Table 2 bounds on `circumvent` (every pair: mean position error ≤ 0.15 m,
-/// mean angle error ≤ 2.6°). Not met yet: the searched UAV paths run in single file through
-/// thin corridors and the center heading turns with every Hybrid A* primitive, so the
-/// optimizer cannot hold the square (see the plan's metrics). Kept, ignored, to be turned on
-/// when the search stage changes.
+/// mean angle error ≤ 2.6°).
 #[test]
-#[ignore = "not met: search-stage corridors force single file (pair errors 0.6-0.9 m)"]
 fn circumvent_meets_table_2() {
     let (input, _) = plan_and_check(&scenario_text("circumvent"), "circumvent");
     for s in pair_stats(&input) {

@@ -329,6 +329,7 @@ pub fn run_stage(scenario: &Scenario, result: &mut SearchResult) -> Result<Stage
             &result.aligned.center,
             &result.aligned.paths,
             want,
+            &plan::FormationRef::of(scenario),
         )?;
         tried.push(aligned.horizon());
         if let Ok(solutions) = optimize(&problem_for(scenario, &aligned), &settings) {

@@ -18,7 +18,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::planner::corridor;
-use crate::planner::geometry::{CenterPose, Rect, Vec2};
+use crate::planner::geometry::{CenterPose, Rect, Vec2, rotation};
 use crate::planner::hybrid_astar::{self, HybridParams};
 use crate::planner::map::GridMap;
 use crate::planner::realloc::{self, insert_evenly};
@@ -238,6 +238,7 @@ pub fn search(scenario: &Scenario) -> Result<SearchResult, PlanError> {
         &center,
         &paths,
         points,
+        &FormationRef::of(scenario),
     )?;
     timing.insert("corridors".to_owned(), ms_since(t));
     timing.insert("search".to_owned(), ms_since(t_all));
@@ -327,6 +328,7 @@ pub fn densify(
     center: &[CenterPose],
     paths: &[Vec<Vec2>],
     points: usize,
+    formation: &FormationRef,
 ) -> Result<Aligned, PlanError> {
     let len = paths
         .iter()
@@ -344,6 +346,7 @@ pub fn densify(
         })
         .collect();
     realloc::extend(&mut center, len);
+    formation.pull(map, &center, &mut paths);
 
     let mut round = 0;
     loop {
@@ -389,6 +392,64 @@ pub fn densify(
             *p = split_segments(p, &gaps);
         }
         round += 1;
+    }
+}
+
+/// The formation's reference positions q_c^k + R(ω_c^k − ω_s)(F_i − F_c): the point
+/// UAV i would hold at index k if the shape were kept exactly.
+#[derive(Debug, Clone)]
+pub struct FormationRef {
+    /// F_i − F_c per drone, at heading `start_heading`.
+    pub offsets: Vec<Vec2>,
+    pub start_heading: f64,
+}
+
+impl FormationRef {
+    pub fn of(scenario: &Scenario) -> Self {
+        let shape: Vec<Vec2> = scenario
+            .formation
+            .shape
+            .iter()
+            .map(|f| Vec2::new(f[0], f[1]))
+            .collect();
+        let f_c = shape.iter().fold(Vec2::zeros(), |s, f| s + f) / shape.len().max(1) as f64;
+        FormationRef {
+            offsets: shape.iter().map(|f| f - f_c).collect(),
+            start_heading: scenario.formation.start_heading,
+        }
+    }
+
+    /// UAV i's reference point at pose `c`.
+    pub fn point(&self, c: &CenterPose, i: usize) -> Vec2 {
+        c.position() + rotation(c.heading - self.start_heading) * self.offsets[i]
+    }
+
+    /// Moves each interior path point to the formation's reference where that point is clear
+    /// and reachable in a straight line from the searched one. Swarm-A* paths advance cell by
+    /// cell at their own pace, so index k of an outer UAV in a turn lags the center and its
+    /// corridor pins it there; and with a strong cohesion weight paths may coincide, leaving
+    /// no side for the separation linearization. Where the reference is blocked (a passage
+    /// narrower than the shape) the searched point stays, so the formation compresses there.
+    fn pull(&self, map: &GridMap, center: &[CenterPose], paths: &mut [Vec<Vec2>]) {
+        let d = map.safe_distance;
+        for (i, path) in paths.iter_mut().enumerate() {
+            if i >= self.offsets.len() {
+                continue;
+            }
+            let n = path.len().min(center.len());
+            // Checked against the final previous point and the searched next one, so every
+            // segment of the result stays clear (the gap splitting in `densify` relies on it).
+            for k in 1..n.saturating_sub(1) {
+                let r = self.point(&center[k], i);
+                if map.rect_clear(&Rect::new(r, r), d)
+                    && map.segment_clear(path[k], r, d)
+                    && map.segment_clear(path[k - 1], r, d)
+                    && map.segment_clear(r, path[k + 1], d)
+                {
+                    path[k] = r;
+                }
+            }
+        }
     }
 }
 
