@@ -424,30 +424,118 @@ impl FormationRef {
         c.position() + rotation(c.heading - self.start_heading) * self.offsets[i]
     }
 
-    /// Moves each interior path point to the formation's reference where that point is clear
-    /// and reachable in a straight line from the searched one. Swarm-A* paths advance cell by
-    /// cell at their own pace, so index k of an outer UAV in a turn lags the center and its
-    /// corridor pins it there; and with a strong cohesion weight paths may coincide, leaving
-    /// no side for the separation linearization. Where the reference is blocked (a passage
-    /// narrower than the shape) the searched point stays, so the formation compresses there.
+    /// Re-times each searched path to the center and, where it can, moves the point to the
+    /// formation's reference. Swarm-A* paths advance cell by cell at their own pace, so index
+    /// k of a UAV may lie metres from where the center is at k (outer UAVs lag in turns) and
+    /// its corridor then pins it there; and with a strong cohesion weight paths may coincide,
+    /// leaving no side for the separation linearization. So point k becomes the reference
+    /// q_c^k + R_k(F_i − F_c) where that is clear and reachable in a straight line from the
+    /// searched path; elsewhere (a passage narrower than the shape, where the formation
+    /// compresses) the point of the searched path nearest the reference, found moving only
+    /// forward along it, with a ramp between the two. Every straight segment of the result
+    /// stays clear, which the gap splitting in [`densify`] relies on.
     fn pull(&self, map: &GridMap, center: &[CenterPose], paths: &mut [Vec<Vec2>]) {
+        // How far along the searched path the nearest point is looked for, per index.
+        const WINDOW: f64 = 10.0;
+        // Indices over which the formation compresses into and regroups out of a passage.
+        const RAMP: f64 = 10.0;
         let d = map.safe_distance;
+        let clear = |a: Vec2, b: Vec2| map.segment_clear(a, b, d);
         for (i, path) in paths.iter_mut().enumerate() {
-            if i >= self.offsets.len() {
+            let n = path.len().min(center.len());
+            if i >= self.offsets.len() || n < 3 {
                 continue;
             }
-            let n = path.len().min(center.len());
-            // Checked against the final previous point and the searched next one, so every
-            // segment of the result stays clear (the gap splitting in `densify` relies on it).
-            for k in 1..n.saturating_sub(1) {
+            let orig = path.clone();
+            let (mut seg, mut at) = (0, orig[0]);
+            let mut qs = orig.clone();
+            let mut refs = orig.clone();
+            let mut held = vec![true; n];
+            let mut segs: Vec<usize> = (0..orig.len()).collect();
+            for k in 1..n - 1 {
                 let r = self.point(&center[k], i);
-                if map.rect_clear(&Rect::new(r, r), d)
-                    && map.segment_clear(path[k], r, d)
-                    && map.segment_clear(path[k - 1], r, d)
-                    && map.segment_clear(r, path[k + 1], d)
-                {
-                    path[k] = r;
+                let (mut best_seg, mut q, mut best) = (seg, at, (at - r).norm());
+                let (mut a, mut arc) = (at, 0.0);
+                for s in seg..orig.len() - 1 {
+                    let b = orig[s + 1];
+                    let ab = b - a;
+                    let t = if ab.norm_squared() > 0.0 {
+                        ((r - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
+                    let c = a + ab * t;
+                    if (c - r).norm() < best {
+                        (best_seg, q, best) = (s, c, (c - r).norm());
+                    }
+                    arc += ab.norm();
+                    if arc > WINDOW {
+                        break;
+                    }
+                    a = b;
                 }
+                if !map.rect_clear(&Rect::new(q, q), d) {
+                    // Between two path points the segment may pass nearer an obstacle than
+                    // the points themselves; take the nearer end.
+                    let (a, b) = (orig[best_seg], orig[best_seg + 1]);
+                    q = if (a - r).norm() <= (b - r).norm() {
+                        a
+                    } else {
+                        b
+                    };
+                }
+                (seg, at) = (best_seg, q);
+                refs[k] = r;
+                held[k] = map.rect_clear(&Rect::new(r, r), d) && clear(q, r);
+                qs[k] = q;
+                segs[k] = best_seg;
+            }
+            // Ramp between the reference and the searched point over RAMP indices either side
+            // of a stretch where the shape cannot be held, so the trajectory is not asked to
+            // jump across the formation in one step. Points between q and a clear r whose
+            // segment is clear are clear.
+            let mut gap = vec![usize::MAX; n];
+            let mut last = None;
+            for k in 0..n {
+                if !held[k] {
+                    last = Some(k);
+                }
+                gap[k] = last.map_or(usize::MAX, |j| k - j);
+            }
+            last = None;
+            for k in (0..n).rev() {
+                if !held[k] {
+                    last = Some(k);
+                }
+                gap[k] = gap[k].min(last.map_or(usize::MAX, |j| j - k));
+            }
+            for k in 1..n - 1 {
+                let w = (gap[k] as f64 / RAMP).min(1.0);
+                path[k] = qs[k] + (refs[k] - qs[k]) * w;
+            }
+            // A reference next to a searched point can still cut an obstacle's corner with
+            // its neighbour: fall back to the searched points there, and if even those cut
+            // it (the searched path bends round the corner between them), keep the searched
+            // path as it was rather than hand on an unclear one.
+            for pass in 0..6 {
+                let bad: Vec<usize> = (0..n - 1)
+                    .filter(|&k| !clear(path[k], path[k + 1]))
+                    .collect();
+                if bad.is_empty() {
+                    break;
+                }
+                for k in bad {
+                    for j in [k, k + 1] {
+                        if j > 0 && j + 1 < n {
+                            // First the nearest searched point, then the corner the searched
+                            // path turns at before it.
+                            path[j] = if pass == 0 { qs[j] } else { orig[segs[j]] };
+                        }
+                    }
+                }
+            }
+            if path.windows(2).any(|w| !clear(w[0], w[1])) {
+                *path = orig;
             }
         }
     }
