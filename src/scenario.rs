@@ -56,6 +56,16 @@ pub struct FormationSpec {
     pub goal_heading: f64,
 }
 
+impl FormationSpec {
+    /// The shape F_i^r as planar vectors, in drone order.
+    pub fn points(&self) -> Vec<crate::planner::geometry::Vec2> {
+        self.shape
+            .iter()
+            .map(|f| crate::planner::geometry::Vec2::new(f[0], f[1]))
+            .collect()
+    }
+}
+
 /// One UAV, in formation order (the i-th drone takes the i-th shape point).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

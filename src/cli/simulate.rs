@@ -158,12 +158,7 @@ pub fn simulate_plan(
         })
         .collect();
     let flown_refs: Vec<&[TrajectorySample]> = flown.iter().map(Vec::as_slice).collect();
-    let shape: Vec<Vec2> = scenario
-        .formation
-        .shape
-        .iter()
-        .map(|p| Vec2::new(p[0], p[1]))
-        .collect();
+    let shape: Vec<Vec2> = scenario.formation.points();
     let table = |trajectories: &[&[TrajectorySample]]| -> PlanMetrics {
         metrics::plan_metrics(
             &Flown {

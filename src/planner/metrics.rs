@@ -159,12 +159,7 @@ pub fn attach(plan: &mut Plan, scenario: &Scenario, stage: StageOutput) {
         drone.trajectory = solution.trajectory;
         reports.push(solution.report);
     }
-    let shape: Vec<Vec2> = scenario
-        .formation
-        .shape
-        .iter()
-        .map(|f| Vec2::new(f[0], f[1]))
-        .collect();
+    let shape: Vec<Vec2> = scenario.formation.points();
     let ids: Vec<u32> = plan.drones.iter().map(|d| d.id).collect();
     let trajectories: Vec<&[TrajectorySample]> = plan
         .drones
@@ -191,12 +186,7 @@ pub fn attach(plan: &mut Plan, scenario: &Scenario, stage: StageOutput) {
 
 /// Per-sample formation errors of a plan with trajectories (for figures 8 and 10).
 pub fn plan_errors(plan: &Plan, scenario: &Scenario) -> Vec<PairSeries> {
-    let shape: Vec<Vec2> = scenario
-        .formation
-        .shape
-        .iter()
-        .map(|f| Vec2::new(f[0], f[1]))
-        .collect();
+    let shape: Vec<Vec2> = scenario.formation.points();
     let ids: Vec<u32> = plan.drones.iter().map(|d| d.id).collect();
     let trajectories: Vec<&[TrajectorySample]> = plan
         .drones

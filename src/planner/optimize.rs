@@ -276,12 +276,7 @@ pub fn problem_for(scenario: &Scenario, aligned: &Aligned) -> FormationProblem {
         a_max: params.a_max,
         r_safe: params.r_safe,
         weights: params.weights,
-        shape: scenario
-            .formation
-            .shape
-            .iter()
-            .map(|f| Vec2::new(f[0], f[1]))
-            .collect(),
+        shape: scenario.formation.points(),
         start_heading: scenario.formation.start_heading,
         center: aligned.center.clone(),
         drones: scenario

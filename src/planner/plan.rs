@@ -406,12 +406,7 @@ pub struct FormationRef {
 
 impl FormationRef {
     pub fn of(scenario: &Scenario) -> Self {
-        let shape: Vec<Vec2> = scenario
-            .formation
-            .shape
-            .iter()
-            .map(|f| Vec2::new(f[0], f[1]))
-            .collect();
+        let shape: Vec<Vec2> = scenario.formation.points();
         let f_c = shape.iter().fold(Vec2::zeros(), |s, f| s + f) / shape.len().max(1) as f64;
         FormationRef {
             offsets: shape.iter().map(|f| f - f_c).collect(),
