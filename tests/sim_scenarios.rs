@@ -29,16 +29,15 @@ fn check(r: &SimulationReport) {
         assert!(d.rms_error <= 0.05, "UAV {}: RMS {}", d.id, d.rms_error);
         assert!(d.max_error <= 0.15, "UAV {}: max {}", d.id, d.max_error);
     }
-    // Continuous checks on the flown paths. The plan meets R_safe along straight segments
-    // between its samples, exactly where the constraint is active (circumvent: 0.400 m); the
-    // smooth reference through the samples bows up to ~8 mm inside it there and the tracking
-    // error adds several mm. So the flown separation may dip into R_safe, by at most 20 mm
-    // (`simulate` warns), and the airframes never touch. The same holds for the clearance
-    // against the planned clearance.
+    // Continuous checks on the flown paths (100 Hz records, segments between them): no two
+    // UAVs closer than R_safe, and the flown separation and clearance within a few mm of the
+    // plan's (the smooth reference through the samples bows slightly off the planned
+    // polyline, and the tracking error adds several mm).
     assert!(
-        r.min_separation_flown >= r.r_safe - 0.02,
-        "{}",
-        r.min_separation_flown
+        r.min_separation_flown >= r.r_safe,
+        "flown separation {} m below R_safe {} m",
+        r.min_separation_flown,
+        r.r_safe
     );
     assert!(r.min_separation_flown >= r.min_separation_plan - 0.02);
     assert!(r.min_clearance_flown >= r.min_clearance_plan - 0.025);
