@@ -468,14 +468,7 @@ fn section<'a, T: Item<'a>>(
 impl<'a> FrameOfData<'a> {
     /// Decodes a whole FRAMEOFDATA packet (header included).
     pub fn decode(packet: &'a [u8], version: Version) -> std::result::Result<Self, DecodeError> {
-        let (header, payload) = Header::split(packet)?;
-        if header.id != MessageId::FrameOfData as u16 {
-            return Err(DecodeError::WrongMessage {
-                expected: MESSAGE,
-                expected_id: MessageId::FrameOfData as u16,
-                found: header.id,
-            });
-        }
+        let payload = Header::payload_of(packet, MessageId::FrameOfData, MESSAGE)?;
         Self::read(Reader::new(payload, Header::LEN, MESSAGE), version)
     }
 

@@ -120,6 +120,24 @@ impl Header {
         }
         Ok((header, payload))
     }
+
+    /// [`Header::split`] for a packet that must be message `id` (named `name` in errors):
+    /// returns its payload.
+    pub fn payload_of<'p>(
+        packet: &'p [u8],
+        id: MessageId,
+        name: &'static str,
+    ) -> Result<&'p [u8], DecodeError> {
+        let (header, payload) = Self::split(packet)?;
+        if header.id != id as u16 {
+            return Err(DecodeError::WrongMessage {
+                expected: name,
+                expected_id: id as u16,
+                found: header.id,
+            });
+        }
+        Ok(payload)
+    }
 }
 
 /// One decoded NatNet packet, borrowing from the packet buffer.

@@ -291,14 +291,7 @@ impl<'a> Item<'a> for Dataset<'a> {
 impl<'a> ModelDef<'a> {
     /// Decodes a whole MODELDEF packet (header included).
     pub fn decode(packet: &'a [u8], version: Version) -> std::result::Result<Self, DecodeError> {
-        let (header, payload) = Header::split(packet)?;
-        if header.id != MessageId::ModelDef as u16 {
-            return Err(DecodeError::WrongMessage {
-                expected: MESSAGE,
-                expected_id: MessageId::ModelDef as u16,
-                found: header.id,
-            });
-        }
+        let payload = Header::payload_of(packet, MessageId::ModelDef, MESSAGE)?;
         Self::read(Reader::new(payload, Header::LEN, MESSAGE), version)
     }
 
