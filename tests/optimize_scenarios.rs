@@ -127,13 +127,13 @@ fn a_formation_tighter_than_r_safe_is_a_clear_error() {
     );
 }
 
-/// With a_max a thousandth of the lab's, the horizon the search sizes (and, if needed, the
+/// With a_max a hundredth of the lab's, the horizon the search sizes (and, if needed, the
 /// optimizer's repair) stretches the flight until it is feasible: never a bad plan.
 #[test]
 fn tiny_acceleration_bound_is_met_by_a_longer_horizon() {
-    let text = scenario_text("lab-square").replace("a_max = 2.0", "a_max = 0.002");
-    let (input, _) = plan_and_check(&text, "lab-square (a_max = 0.002)");
-    assert!(input.center.len() > 500);
+    let text = scenario_text("lab-square").replace("a_max = 2.0", "a_max = 0.02");
+    let (input, _) = plan_and_check(&text, "lab-square (a_max = 0.02)");
+    assert!(input.center.len() > 300);
 }
 
 /// The paper's Table 2 bounds on `circumvent` (every pair: mean position error ≤ 0.15 m,

@@ -1,12 +1,13 @@
 //! Safe corridors (section 3.3): one axis-aligned rectangle per path point, grown in +x, −x,
 //! +y, −y from an expansion point until its boundary comes within the safe distance of an
-//! exact obstacle (or the map's edge, or the growth limit). A point already inside the previous
-//! rectangle reuses it.
+//! exact obstacle (or the map's edge, or the growth limit).
 //!
-//! Consecutive corridors must intersect. When the box spanning an expansion point and its
-//! predecessor is itself clear, growth starts from that box, which makes the two corridors
-//! overlap by construction; where it is not, the caller inserts points (see
-//! [`crate::planner::plan::densify`]) until they do.
+//! Corridor k holds the whole segment from point k to point k + 1: growth starts from the
+//! box spanning the two, and a corridor that already holds both is reused. Consecutive
+//! corridors then overlap by construction (both hold point k + 1), and a path that follows
+//! its points is itself inside its corridors at every instant, so the optimizer starts from
+//! a problem the searched path already satisfies. Where the spanning box is not clear, the
+//! caller inserts points (see [`crate::planner::plan::densify`]) until it is.
 
 use crate::planner::geometry::{Rect, Vec2};
 use crate::planner::map::GridMap;
@@ -72,14 +73,20 @@ pub fn grow(map: &GridMap, seed: Rect, origin: Vec2, extent: f64) -> Rect {
     r
 }
 
-/// The corridors of one path, one per point. `None` at index k when point k is not clear by
-/// the safe distance (no corridor can contain it).
+/// The corridors of one path, one per point: corridor k contains the segment from point k
+/// to point k + 1 (the last one, the last point), which is what the optimizer asks of its
+/// samples. `None` at index k when point k is not clear by the safe distance (no corridor
+/// can contain it). Where the box spanning a segment is not clear (it cuts an obstacle's
+/// corner), corridor k grows from point k alone and may miss point k + 1: the caller splits
+/// that segment and asks again (see [`crate::planner::plan::densify`]).
 pub fn corridors(map: &GridMap, path: &[Vec2], extent: f64) -> Vec<Option<Rect>> {
     let d = map.safe_distance;
     let mut out: Vec<Option<Rect>> = Vec::with_capacity(path.len());
     for (k, &q) in path.iter().enumerate() {
+        let next = path.get(k + 1).copied().unwrap_or(q);
         if let Some(Some(prev)) = out.last()
             && prev.contains(q)
+            && prev.contains(next)
         {
             out.push(Some(*prev));
             continue;
@@ -89,18 +96,20 @@ pub fn corridors(map: &GridMap, path: &[Vec2], extent: f64) -> Vec<Option<Rect>>
             out.push(None);
             continue;
         }
-        let seed = match k.checked_sub(1).map(|j| path[j]) {
-            Some(p) => {
-                let span = Rect::new(p.inf(&q), p.sup(&q));
-                if map.rect_clear(&span, d) {
-                    span
-                } else {
-                    point
-                }
-            }
-            None => point,
+        let span = Rect::new(q.inf(&next), q.sup(&next));
+        let seed = if map.rect_clear(&span, d) {
+            span
+        } else {
+            point
         };
         out.push(Some(grow(map, seed, q, extent)));
     }
     out
+}
+
+/// The segments k (from point k to k + 1) that corridor k does not contain.
+pub fn uncovered_segments(path: &[Vec2], corridors: &[Rect]) -> Vec<usize> {
+    (0..path.len().saturating_sub(1))
+        .filter(|&k| corridors.get(k).is_none_or(|c| !c.contains(path[k + 1])))
+        .collect()
 }

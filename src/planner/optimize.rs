@@ -319,6 +319,7 @@ pub fn run_stage(scenario: &Scenario, result: &mut SearchResult) -> Result<Stage
         let want = ((points - 1) as f64 * factor).ceil() as usize + 1;
         let aligned = plan::densify(
             &result.map,
+            &scenario.planner,
             &ids,
             plan::corridor_extent(scenario),
             &result.aligned.center,

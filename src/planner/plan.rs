@@ -119,7 +119,9 @@ pub struct Aligned {
     pub center: Vec<CenterPose>,
     /// In drone order.
     pub paths: Vec<Vec<Vec2>>,
-    /// `corridors[i][k]` contains `paths[i][k]`; `corridors[i][k] ∩ corridors[i][k+1] ≠ ∅`.
+    /// `corridors[i][k]` contains `paths[i][k]` and, but for segments whose spanning box
+    /// stays unclear after six rounds of splitting, `paths[i][k + 1]`; always
+    /// `corridors[i][k] ∩ corridors[i][k+1] ≠ ∅`.
     pub corridors: Vec<Vec<Rect>>,
 }
 
@@ -140,12 +142,18 @@ fn ms_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// The minimum turning radius the center search uses (default: three cells).
+/// The minimum turning radius the center search uses. Default: three cells, or the
+/// formation's radius (its farthest UAV from the center) if that is larger — turning
+/// tighter than that would ask the inner UAVs to fly backwards while the formation turns.
 pub fn turning_radius(scenario: &Scenario) -> f64 {
-    scenario
-        .planner
-        .turning_radius
-        .unwrap_or(3.0 * scenario.map.resolution)
+    scenario.planner.turning_radius.unwrap_or_else(|| {
+        let radius = FormationRef::of(scenario)
+            .offsets
+            .iter()
+            .map(|o| o.norm())
+            .fold(0.0, f64::max);
+        (3.0 * scenario.map.resolution).max(radius)
+    })
 }
 
 /// The corridors' growth limit per side (default: ten cells).
@@ -233,6 +241,7 @@ pub fn search(scenario: &Scenario) -> Result<SearchResult, PlanError> {
     let ids: Vec<u32> = scenario.drones.iter().map(|d| d.id).collect();
     let aligned = densify(
         &map,
+        params,
         &ids,
         corridor_extent(scenario),
         &center,
@@ -317,12 +326,17 @@ pub fn min_points(params: &PlannerParams, paths: &[Vec<Vec2>], center: &[CenterP
     (time / params.dt).ceil() as usize + 1
 }
 
-/// Densifies center and paths to `points` points each (never fewer than they have), builds
-/// the corridors, and inserts points into segments where consecutive corridors of any drone
+/// Densifies center and paths to `points` points each (never fewer than they have), with
+/// the center's points placed along a rest-to-rest trapezoidal speed profile at half the
+/// acceleration bound (as [`min_points`] sizes the horizon), so that the formation speeds
+/// up from rest and slows down to rest; re-times the UAV paths to the center
+/// ([`FormationRef::pull`]); builds the corridors, and inserts points into segments where consecutive corridors of any drone
 /// do not overlap — into every path and the center at once, so indices stay aligned. The
 /// result therefore has at least `points` points. `ids` name the drones in errors.
+#[allow(clippy::too_many_arguments)]
 pub fn densify(
     map: &GridMap,
+    params: &PlannerParams,
     ids: &[u32],
     extent: f64,
     center: &[CenterPose],
@@ -336,7 +350,12 @@ pub fn densify(
         .chain([center.len(), points])
         .max()
         .unwrap_or(0);
-    let mut center = insert_evenly(center, len);
+    let center_length: f64 = center
+        .windows(2)
+        .map(|w| (w[1].position() - w[0].position()).norm())
+        .sum();
+    let fractions = realloc::trapezoid_fractions(len, params.dt, center_length, 0.5 * params.a_max);
+    let mut center = realloc::retime(center, CenterPose::position, &fractions);
     let mut paths: Vec<Vec<Vec2>> = paths
         .iter()
         .map(|p| {
@@ -345,7 +364,6 @@ pub fn densify(
             p
         })
         .collect();
-    realloc::extend(&mut center, len);
     formation.pull(map, &center, &mut paths);
 
     let mut round = 0;
@@ -362,29 +380,34 @@ pub fn densify(
             }
             corridors.push(boxes);
         }
-        // Segments k (between k and k + 1) where some drone's corridors are disjoint.
-        let mut gaps: Vec<usize> = (0..center.len().saturating_sub(1))
-            .filter(|&k| {
+        // Segments k (between k and k + 1) that some drone's corridor k does not hold.
+        let mut gaps: Vec<usize> = paths
+            .iter()
+            .zip(&corridors)
+            .flat_map(|(p, c)| corridor::uncovered_segments(p, c))
+            .collect();
+        gaps.sort_unstable();
+        let disjoint = |c: &Vec<Rect>, k: usize| c[k].intersection(&c[k + 1]).is_none();
+        if round == GAP_ROUNDS {
+            // Segments that still are not held keep their overlapping corridors (the
+            // optimizer's sample boxes then decide); disjoint ones cannot be flown.
+            if let Some((i, k)) = gaps.iter().find_map(|&k| {
                 corridors
                     .iter()
-                    .any(|c: &Vec<Rect>| c[k].intersection(&c[k + 1]).is_none())
-            })
-            .collect();
+                    .position(|c| disjoint(c, k))
+                    .map(|i| (i, k))
+            }) {
+                let id = ids.get(i).copied().unwrap_or(i as u32 + 1);
+                return Err(PlanError::CorridorGap { id, k });
+            }
+            gaps.clear();
+        }
         if gaps.is_empty() {
             return Ok(Aligned {
                 center,
                 paths,
                 corridors,
             });
-        }
-        if round == GAP_ROUNDS {
-            let k = gaps[0];
-            let i = corridors
-                .iter()
-                .position(|c| c[k].intersection(&c[k + 1]).is_none())
-                .unwrap_or(0);
-            let id = ids.get(i).copied().unwrap_or(i as u32 + 1);
-            return Err(PlanError::CorridorGap { id, k });
         }
         gaps.dedup();
         center = split_segments(&center, &gaps);
@@ -430,10 +453,26 @@ impl FormationRef {
     /// forward along it, with a ramp between the two. Every straight segment of the result
     /// stays clear, which the gap splitting in [`densify`] relies on.
     fn pull(&self, map: &GridMap, center: &[CenterPose], paths: &mut [Vec<Vec2>]) {
-        // How far along the searched path the nearest point is looked for, per index.
-        const WINDOW: f64 = 10.0;
-        // Indices over which the formation compresses into and regroups out of a passage.
-        const RAMP: f64 = 10.0;
+        // How far along its searched path a UAV may advance in one index, as a multiple of
+        // the center's step there, plus a floor of a tenth of a cell: enough to catch up
+        // after lagging in a turn, but never a jump to where a bending path comes back near
+        // the reference (a jump the UAV could not fly in one Δt).
+        const PACE: f64 = 2.0;
+        let floor = 0.1 * map.resolution;
+        // The distance the center travels while the formation compresses into, or regroups
+        // out of, a passage: three formation radii (at least a cell). A distance, not a
+        // count of indices, so that the same manoeuvre flown in more time asks for less
+        // acceleration (the horizon repair relies on that).
+        let radius = self.offsets.iter().map(|o| o.norm()).fold(0.0, f64::max);
+        let ramp = (3.0 * radius).max(map.resolution);
+        let mut arc = Vec::with_capacity(center.len());
+        let mut run = 0.0;
+        for (k, c) in center.iter().enumerate() {
+            if k > 0 {
+                run += (c.position() - center[k - 1].position()).norm();
+            }
+            arc.push(run);
+        }
         let d = map.safe_distance;
         let clear = |a: Vec2, b: Vec2| map.segment_clear(a, b, d);
         for (i, path) in paths.iter_mut().enumerate() {
@@ -450,21 +489,27 @@ impl FormationRef {
             for k in 1..n - 1 {
                 let r = self.point(&center[k], i);
                 let (mut best_seg, mut q, mut best) = (seg, at, (at - r).norm());
+                let window =
+                    PACE * (center[k].position() - center[k - 1].position()).norm() + floor;
                 let (mut a, mut arc) = (at, 0.0);
                 for s in seg..orig.len() - 1 {
                     let b = orig[s + 1];
                     let ab = b - a;
-                    let t = if ab.norm_squared() > 0.0 {
-                        ((r - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+                    let len = ab.norm();
+                    let mut t = if len > 0.0 {
+                        ((r - a).dot(&ab) / (len * len)).clamp(0.0, 1.0)
                     } else {
                         0.0
                     };
+                    if arc + t * len > window {
+                        t = ((window - arc) / len).clamp(0.0, 1.0);
+                    }
                     let c = a + ab * t;
                     if (c - r).norm() < best {
                         (best_seg, q, best) = (s, c, (c - r).norm());
                     }
-                    arc += ab.norm();
-                    if arc > WINDOW {
+                    arc += len;
+                    if arc >= window {
                         break;
                     }
                     a = b;
@@ -485,27 +530,27 @@ impl FormationRef {
                 qs[k] = q;
                 segs[k] = best_seg;
             }
-            // Ramp between the reference and the searched point over RAMP indices either side
-            // of a stretch where the shape cannot be held, so the trajectory is not asked to
-            // jump across the formation in one step. Points between q and a clear r whose
-            // segment is clear are clear.
-            let mut gap = vec![usize::MAX; n];
-            let mut last = None;
+            // Ramp between the reference and the searched point over `ramp` metres of the
+            // center's travel either side of a stretch where the shape cannot be held, so the
+            // trajectory is not asked to jump across the formation in one step. Points between
+            // q and a clear r whose segment is clear are clear.
+            let mut gap = vec![f64::INFINITY; n];
+            let mut last: Option<usize> = None;
             for k in 0..n {
                 if !held[k] {
                     last = Some(k);
                 }
-                gap[k] = last.map_or(usize::MAX, |j| k - j);
+                gap[k] = last.map_or(f64::INFINITY, |j| arc[k] - arc[j]);
             }
             last = None;
             for k in (0..n).rev() {
                 if !held[k] {
                     last = Some(k);
                 }
-                gap[k] = gap[k].min(last.map_or(usize::MAX, |j| j - k));
+                gap[k] = gap[k].min(last.map_or(f64::INFINITY, |j| arc[j] - arc[k]));
             }
             for k in 1..n - 1 {
-                let w = (gap[k] as f64 / RAMP).min(1.0);
+                let w = (gap[k] / ramp).min(1.0);
                 path[k] = qs[k] + (refs[k] - qs[k]) * w;
             }
             // A reference next to a searched point can still cut an obstacle's corner with

@@ -6,7 +6,11 @@
 //! densified length l = l_m + h(l_m − 1) comes closest to the center path's l_c; then extend
 //! whichever of the two is shorter. Beyond the paper, [`insert_evenly`] densifies any path to
 //! any longer length the same way (inserted points spread as evenly as the counts allow,
-//! original points kept), which the horizon sizing and the optimizer use.
+//! original points kept), which the horizon sizing and the optimizer use; and
+//! [`retime`] places a path's points along a rest-to-rest speed profile, so that index k is
+//! where a vehicle that speeds up, cruises and slows down within its acceleration bound
+//! would be at k·Δt (evenly spaced points would ask for full speed from the first step to
+//! the last).
 
 use crate::planner::geometry::{CenterPose, Vec2};
 
@@ -79,6 +83,89 @@ pub fn insert_evenly<T: Lerp>(path: &[T], len: usize) -> Vec<T> {
     out
 }
 
+/// A rest-to-rest trapezoidal speed profile: constant acceleration `accel` up to a cruise
+/// speed, cruise, the same deceleration to rest, covering `length` in `(points − 1)·dt`.
+/// Returns the fraction of `length` covered at each of the `points` instants (0 first, 1
+/// last, non-decreasing). The cruise speed is the lowest that covers the length in the
+/// time; when even a triangle at `accel` cannot, the triangle's acceleration is raised to
+/// fit (the optimizer then reports, or repairs, what that asks for).
+pub fn trapezoid_fractions(points: usize, dt: f64, length: f64, accel: f64) -> Vec<f64> {
+    if points < 2 {
+        return vec![1.0; points];
+    }
+    let last = points - 1;
+    let total = last as f64 * dt;
+    if !(length > 0.0 && total > 0.0 && accel > 0.0) {
+        return (0..points).map(|k| k as f64 / last as f64).collect();
+    }
+    // length = v (T − v/a): the smaller root is the profile's cruise speed.
+    let a = accel.max(4.0 * length / (total * total));
+    let disc = (a * total).powi(2) - 4.0 * a * length;
+    let v = 0.5 * (a * total - disc.max(0.0).sqrt());
+    let ramp = v / a;
+    (0..points)
+        .map(|k| {
+            let t = k as f64 * dt;
+            let s = if t <= ramp {
+                0.5 * a * t * t
+            } else if t >= total - ramp {
+                length - 0.5 * a * (total - t).powi(2)
+            } else {
+                0.5 * v * ramp + v * (t - ramp)
+            };
+            if k == last {
+                1.0
+            } else {
+                (s / length).clamp(0.0, 1.0)
+            }
+        })
+        .collect()
+}
+
+/// Resamples `path` at the given fractions of its arc length (as [`trapezoid_fractions`]
+/// gives), interpolating within segments; `position` says where a point is. The first and
+/// last points are kept exactly.
+pub fn retime<T: Lerp>(path: &[T], position: impl Fn(&T) -> Vec2, fractions: &[f64]) -> Vec<T> {
+    let Some((&first, &last)) = path.first().zip(path.last()) else {
+        return Vec::new();
+    };
+    let mut arc = Vec::with_capacity(path.len());
+    let mut total = 0.0;
+    arc.push(0.0);
+    for w in path.windows(2) {
+        total += (position(&w[1]) - position(&w[0])).norm();
+        arc.push(total);
+    }
+    if total <= 0.0 {
+        return vec![first; fractions.len()];
+    }
+    let mut seg = 0;
+    let n = fractions.len();
+    fractions
+        .iter()
+        .enumerate()
+        .map(|(k, &f)| {
+            if k == 0 {
+                return first;
+            }
+            if k + 1 == n {
+                return last;
+            }
+            let s = f.clamp(0.0, 1.0) * total;
+            while seg + 2 < path.len() && arc[seg + 1] < s {
+                seg += 1;
+            }
+            let len = arc[seg + 1] - arc[seg];
+            let t = if len > 0.0 {
+                ((s - arc[seg]) / len).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            T::lerp(path[seg], path[seg + 1], t)
+        })
+        .collect()
+}
+
 /// Algorithm 2: equal-length UAV paths and center path. Returns the reallocated center and
 /// paths, each with the same number of points L + 1.
 pub fn reallocate(
@@ -139,6 +226,41 @@ mod tests {
         assert_eq!(p[0][2], long[1]);
         assert_eq!(p[0][1], Vec2::new(1.0, 1.0));
         assert_eq!(*p[1].last().unwrap(), *short.last().unwrap());
+    }
+
+    #[test]
+    fn trapezoid_speeds_up_cruises_and_slows_down() {
+        // 20 m in 10 s at 1 m/s²: cruise v = (10 − √20)/2 ≈ 2.76 m/s, ramps of 2.76 s.
+        let (dt, a, len) = (0.1, 1.0, 20.0);
+        let f = trapezoid_fractions(101, dt, len, a);
+        assert_eq!((f[0], f[100]), (0.0, 1.0));
+        assert!(f.windows(2).all(|w| w[1] >= w[0]));
+        let speed: Vec<f64> = f.windows(2).map(|w| (w[1] - w[0]) * len / dt).collect();
+        let v = 0.5 * (10.0 - 20f64.sqrt());
+        assert!((speed[50] - v).abs() < 1e-9, "{}", speed[50]);
+        assert!(speed[0] < 0.1 && speed[99] < 0.1);
+        // Acceleration never exceeds the bound (second differences of position).
+        for w in f.windows(3) {
+            let acc = (w[2] - 2.0 * w[1] + w[0]) * len / (dt * dt);
+            assert!(acc.abs() <= a + 1e-6, "{acc}");
+        }
+        // Too little time for a triangle at a: the acceleration is raised to fit.
+        let g = trapezoid_fractions(11, 0.1, 20.0, 1.0);
+        assert_eq!((g[0], g[10]), (0.0, 1.0));
+        assert!((g[5] - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn retime_follows_the_polyline() {
+        let path: Vec<Vec2> = [(0.0, 0.0), (3.0, 0.0), (3.0, 4.0)]
+            .iter()
+            .map(|&(x, y)| Vec2::new(x, y))
+            .collect();
+        let out = retime(&path, |p| *p, &[0.0, 0.25, 0.5, 0.9, 1.0]);
+        let want = [(0.0, 0.0), (1.75, 0.0), (3.0, 0.5), (3.0, 3.3), (3.0, 4.0)];
+        for (p, w) in out.iter().zip(want) {
+            assert!((p - Vec2::new(w.0, w.1)).norm() < 1e-12, "{p:?} vs {w:?}");
+        }
     }
 
     #[test]
