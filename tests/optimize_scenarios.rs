@@ -133,7 +133,12 @@ fn a_formation_tighter_than_r_safe_is_a_clear_error() {
 fn tiny_acceleration_bound_is_met_by_a_longer_horizon() {
     let text = scenario_text("lab-square").replace("a_max = 2.0", "a_max = 0.02");
     let (input, _) = plan_and_check(&text, "lab-square (a_max = 0.02)");
-    assert!(input.center.len() > 300);
+    // No flight is shorter than rest to rest along the straight line at the full bound.
+    let (from, to) = (input.center[0], input.center[input.center.len() - 1]);
+    let distance = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2)).sqrt();
+    let fastest = 2.0 * (distance / 0.02f64).sqrt();
+    let flown = (input.center.len() - 1) as f64 * 0.25;
+    assert!(flown >= fastest, "{flown} s < {fastest} s");
 }
 
 /// The paper's Table 2 bounds on `circumvent` (every pair: mean position error ≤ 0.15 m,
@@ -146,18 +151,21 @@ fn circumvent_meets_table_2() {
     }
 }
 
-/// Compress in the gap and regroup after: the formation error peaks while the center is in
-/// the gap and ends below 0.05 m.
+/// Compress in the gap and regroup after: the worst pair's formation error peaks while the
+/// center is in the gap, and after the gap it falls below 0.05 m and stays there — within
+/// three formation diameters of travel past the gap and well before the goal (where the
+/// fixed goals would force it anyway).
 #[test]
-#[ignore = "not met: errors stay above 0.05 m after the gap on the current search output"]
 fn narrow_passages_compress_and_regroup() {
-    // (scenario, axis the flight crosses the gap along, the gap's extent on it)
-    for (name, axis, gap) in [
-        ("narrow-aisle", 1, (22.0, 27.0)),
-        ("lab-square", 0, (3.0, 5.0)),
+    // (scenario, axis the flight crosses the gap along, the gap's extent on it, the direction
+    // of travel along that axis, the formation's diameter)
+    for (name, axis, gap, dir, diameter) in [
+        ("narrow-aisle", 1, (22.0, 27.0), 1.0, 2.0 * 2f64.sqrt()),
+        ("lab-square", 0, (3.5, 5.5), -1.0, 2f64.sqrt()),
     ] {
         let (input, _) = plan_and_check(&scenario_text(name), name);
-        let worst: Vec<f64> = (0..input.center.len())
+        let n = input.center.len();
+        let worst: Vec<f64> = (0..n)
             .map(|k| {
                 (0..input.drones.len())
                     .flat_map(|i| (i + 1..input.drones.len()).map(move |j| (i, j)))
@@ -177,6 +185,29 @@ fn narrow_passages_compress_and_regroup() {
             c[axis] >= gap.0 - margin && c[axis] <= gap.1 + margin,
             "{name}: peak at {c:?}"
         );
-        assert!(*worst.last().unwrap() < 0.05, "{name}");
+        assert!(
+            worst[peak] > 0.2,
+            "{name}: no compression ({})",
+            worst[peak]
+        );
+        // The gap's far edge, in the direction of travel.
+        let exit = if dir > 0.0 { gap.1 } else { gap.0 };
+        let past = |k: usize| (input.center[k][axis] - exit) * dir;
+        // The first index after which the error stays below 0.05 m to the end.
+        let regrouped = (0..n)
+            .rev()
+            .take_while(|&k| worst[k] < 0.05)
+            .last()
+            .unwrap();
+        assert!(regrouped > peak, "{name}");
+        assert!(
+            past(regrouped) <= 3.0 * diameter,
+            "{name}: regrouped only {:.2} m past the gap",
+            past(regrouped)
+        );
+        assert!(
+            n - regrouped >= n / 10,
+            "{name}: regrouped at {regrouped} of {n}, only at the goal"
+        );
     }
 }

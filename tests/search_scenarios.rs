@@ -50,9 +50,10 @@ fn every_shipped_scenario_searches_to_equal_lengths_and_stays_cohesive() {
             s.planner.weights.alpha2,
             c.alpha2.split_names(s.map.circles.len())
         );
-        // Plain A* splits the swarm around some obstacle on every scenario but the lab,
-        // whose gap is the only way through for everyone.
-        if name != "lab-square" {
+        // Plain A* splits the swarm around some obstacle on every scenario but the lab's
+        // gap and the aisle: each is the only way through for everyone, and their other
+        // obstacles stand off the way.
+        if !matches!(name, "lab-square" | "narrow-aisle") {
             assert!(
                 c.plain.split_count() >= 1,
                 "{name}: plain A* stayed cohesive"

@@ -460,11 +460,11 @@ impl FormationRef {
         const PACE: f64 = 2.0;
         let floor = 0.1 * map.resolution;
         // The distance the center travels while the formation compresses into, or regroups
-        // out of, a passage: three formation radii (at least a cell). A distance, not a
+        // out of, a passage: two formation radii (at least a cell). A distance, not a
         // count of indices, so that the same manoeuvre flown in more time asks for less
         // acceleration (the horizon repair relies on that).
         let radius = self.offsets.iter().map(|o| o.norm()).fold(0.0, f64::max);
-        let ramp = (3.0 * radius).max(map.resolution);
+        let ramp = (2.0 * radius).max(map.resolution);
         let mut arc = Vec::with_capacity(center.len());
         let mut run = 0.0;
         for (k, c) in center.iter().enumerate() {
@@ -473,6 +473,11 @@ impl FormationRef {
             }
             arc.push(run);
         }
+        // The fraction of its path the center has covered at each index.
+        let progress: Vec<f64> = arc
+            .iter()
+            .map(|a| if run > 0.0 { a / run } else { 1.0 })
+            .collect();
         let d = map.safe_distance;
         let clear = |a: Vec2, b: Vec2| map.segment_clear(a, b, d);
         for (i, path) in paths.iter_mut().enumerate() {
@@ -575,7 +580,16 @@ impl FormationRef {
                 }
             }
             if path.windows(2).any(|w| !clear(w[0], w[1])) {
-                *path = orig;
+                // Keep the searched path, but on the center's clock: its points at the
+                // fractions of its length the center has covered at each index. If a chord
+                // of that cuts a corner, the evenly densified searched path (every grid
+                // point kept, so every segment clear) is all that is left.
+                let timed = realloc::retime(&orig, |p| *p, &progress);
+                *path = if timed.len() == n && timed.windows(2).all(|w| clear(w[0], w[1])) {
+                    timed
+                } else {
+                    orig
+                };
             }
         }
     }
