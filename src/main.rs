@@ -14,7 +14,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Plan a scenario: search, reallocation, corridors; print a summary, write JSON / SVG.
+    /// Plan a scenario: search, corridors, trajectory optimization; print a summary, write JSON / SVG.
     Plan(formation_gs::cli::plan::PlanArgs),
     /// Plan a scenario and fly it with simulated Crazyflies: tracking, formation error, fig. 11.
     Simulate(formation_gs::cli::simulate::SimulateArgs),
@@ -26,7 +26,20 @@ enum Command {
     NatnetServe(formation_gs::cli::mocap::NatnetServeArgs),
 }
 
+/// Output piped into `head` and the like: die quietly when the reader goes away, as Unix
+/// tools do. Rust starts with SIGPIPE ignored, so `println!` would panic on the closed pipe.
+/// Every command here is a one-shot tool writing to stdout, so the default is right for all.
+#[cfg(unix)]
+fn quiet_on_closed_pipe() {
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    #[cfg(unix)]
+    quiet_on_closed_pipe();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

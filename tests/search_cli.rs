@@ -230,3 +230,28 @@ fn json_and_svg_hold_the_plan() {
     );
     assert!(svg.trim_end().ends_with("</svg>"));
 }
+
+/// `formation-gs plan … | head` closes the pipe early: the process ends quietly by SIGPIPE
+/// (as Unix tools do), never with a panic from `println!`.
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::Stdio;
+    let scenario = format!(
+        "{}/config/scenarios/lab-square.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut child = Command::new(BIN)
+        .args(["plan", &scenario, "--search-only"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before the planner has written anything.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
+}
