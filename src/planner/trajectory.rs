@@ -1,6 +1,9 @@
 //! One drone's planned trajectory: samples of the double integrator (the paper's eq. 14) at
-//! t_k = k·Δt. Between samples the position moves with the sample's velocity (q^(k+1) =
-//! q^k + v^k Δt), so the flown reference is the polyline through the sample positions.
+//! t_k = k·Δt. In the optimizer's model the position moves between samples with the sample's
+//! velocity (q^(k+1) = q^k + v^k Δt), so its safety checks hold along the polyline through
+//! the sample positions. A vehicle cannot fly that polyline's corners exactly; what is
+//! flown is a smooth curve through the same samples (the stand-in uses a clamped cubic
+//! spline, see `crate::sim::reference`).
 
 use serde::{Deserialize, Serialize};
 
