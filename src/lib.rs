@@ -11,6 +11,8 @@
 //!   trajectory optimization; produces a [`planner::Plan`], plain serde data.
 //! - [`sim`]: the stand-in for a Crazyflie when none is in the room: the quadrotor model and
 //!   the paper's sliding-mode controller (section 4).
+//! - [`recorder`]: the flight recorder: one crash-tolerant MCAP file per flight or dry run
+//!   (mocap, setpoints, link statistics, the plan as a Foxglove 3D scene, events), and its reader.
 //! - [`cli`]: the commands of the `formation-gs` binary, each over the modules above.
 //!
 //! The radio (`crazyradio`) and motion capture (`mocap`) live in their own crates and know
@@ -18,5 +20,6 @@
 
 pub mod cli;
 pub mod planner;
+pub mod recorder;
 pub mod scenario;
 pub mod sim;

@@ -1,0 +1,188 @@
+//! Reading a flight recording back: every channel of ours decoded into plain records, from a
+//! finished file or one cut short by a crash (every complete chunk).
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use crazyradio::stats::LinkStats;
+use mocap::frame::MocapFrame;
+use mocap::record::{FRAME_SCHEMA_NAME, FRAMES_TOPIC, decode_frame};
+use serde::de::DeserializeOwned;
+
+use super::foxglove::{FrameTransforms, Log, SceneUpdate};
+use super::{
+    EVENTS_TOPIC, EventLevel, GROUND_STATION, LinkStatsMsg, METADATA_NAME, PLAN_DATA_TOPIC,
+    PLAN_TOPIC, RADIO_PREFIX, RecorderError, SETPOINTS_PREFIX, SetpointMsg, TF_TOPIC,
+};
+use crate::planner::Plan;
+
+/// A setpoint as recorded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SetpointRecord {
+    pub t_ns: u64,
+    pub drone: u32,
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+    pub yaw: f64,
+}
+
+/// A link statistics snapshot as recorded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkStatsRecord {
+    pub t_ns: u64,
+    pub drone: u32,
+    pub stats: LinkStats,
+}
+
+/// An event as recorded.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EventRecord {
+    pub t_ns: u64,
+    pub level: EventLevel,
+    pub drone: Option<u32>,
+    pub text: String,
+}
+
+/// Everything a flight recording holds, in file order per kind.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Recording {
+    /// The `formation_gs.recording` metadata (scenario, start_unix_ns, software_version, …).
+    pub meta: BTreeMap<String, String>,
+    pub frames: Vec<MocapFrame>,
+    pub setpoints: Vec<SetpointRecord>,
+    pub link_stats: Vec<LinkStatsRecord>,
+    pub events: Vec<EventRecord>,
+    /// The `/plan/data` plans, one per `plan()` call.
+    pub plans: Vec<Plan>,
+    /// The `/plan` scenes, one per `plan()` call.
+    pub plan_scenes: Vec<SceneUpdate>,
+    /// The `/tf` messages.
+    pub transforms: Vec<FrameTransforms>,
+    /// Messages per topic, every topic (the Foxglove pose topics included).
+    pub topic_counts: BTreeMap<String, usize>,
+    /// Messages read in all.
+    pub messages: usize,
+}
+
+impl Recording {
+    /// Whether a plan was recorded.
+    pub fn plan_present(&self) -> bool {
+        !self.plans.is_empty()
+    }
+
+    /// The scenario named in the metadata.
+    pub fn scenario(&self) -> Option<&str> {
+        self.meta.get("scenario").map(String::as_str)
+    }
+}
+
+/// A whole recording; any damage (a cut-off file included) is an error.
+pub fn read_recording(bytes: &[u8]) -> Result<Recording, RecorderError> {
+    match read_recording_partial(bytes) {
+        (_, Some(e)) => Err(e),
+        (rec, None) => Ok(rec),
+    }
+}
+
+/// [`read_recording_partial`] of a file; only an unreadable file is an error here.
+pub fn read_recording_file(
+    path: &Path,
+) -> Result<(Recording, Option<RecorderError>), RecorderError> {
+    let bytes = std::fs::read(path).map_err(|source| RecorderError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(read_recording_partial(&bytes))
+}
+
+/// What a recording holds up to its first damage, and the damage if any: a file cut short
+/// by a crash yields every message of its complete chunks and then the truncation error.
+pub fn read_recording_partial(bytes: &[u8]) -> (Recording, Option<RecorderError>) {
+    let mut rec = Recording::default();
+    let damage = read_metadata(bytes, &mut rec).err();
+    let messages = read_messages(bytes, &mut rec).err();
+    // A message error is the more telling one (it says where); the metadata pass meets the
+    // same truncation.
+    (rec, messages.or(damage))
+}
+
+fn read_metadata(bytes: &[u8], rec: &mut Recording) -> Result<(), RecorderError> {
+    for record in mcap::read::LinearReader::new(bytes)? {
+        if let mcap::records::Record::Metadata(m) = record?
+            && m.name == METADATA_NAME
+        {
+            rec.meta = m.metadata;
+        }
+    }
+    Ok(())
+}
+
+fn read_messages(bytes: &[u8], rec: &mut Recording) -> Result<(), RecorderError> {
+    let mut names = HashMap::new();
+    for (index, message) in mcap::MessageStream::new(bytes)?.enumerate() {
+        let message = message?;
+        let topic = message.channel.topic.as_str();
+        let schema = message
+            .channel
+            .schema
+            .as_ref()
+            .map_or("", |s| s.name.as_str());
+        *rec.topic_counts.entry(topic.to_owned()).or_default() += 1;
+        rec.messages += 1;
+        let bad = |source| RecorderError::BadMessage {
+            index,
+            topic: topic.to_owned(),
+            schema: schema.to_owned(),
+            log_time: message.log_time,
+            source,
+        };
+        let data = &message.data[..];
+        if topic == FRAMES_TOPIC && schema == FRAME_SCHEMA_NAME {
+            rec.frames
+                .push(decode_frame(data, &mut names).map_err(bad)?);
+        } else if topic.starts_with(SETPOINTS_PREFIX) {
+            let m: SetpointMsg = decode(data).map_err(bad)?;
+            rec.setpoints.push(SetpointRecord {
+                t_ns: m.timestamp.to_ns(),
+                drone: m.drone,
+                position: m.position.to_array(),
+                velocity: m.velocity.to_array(),
+                yaw: m.yaw,
+            });
+        } else if topic.starts_with(RADIO_PREFIX) {
+            let m: LinkStatsMsg = decode(data).map_err(bad)?;
+            rec.link_stats.push(LinkStatsRecord {
+                t_ns: m.timestamp.to_ns(),
+                drone: m.drone,
+                stats: m.stats(),
+            });
+        } else if topic == EVENTS_TOPIC {
+            let m: Log = decode(data).map_err(bad)?;
+            rec.events.push(EventRecord {
+                t_ns: m.timestamp.to_ns(),
+                level: EventLevel::from_foxglove(m.level)?,
+                drone: event_drone(&m.name),
+                text: m.message,
+            });
+        } else if topic == PLAN_TOPIC {
+            rec.plan_scenes.push(decode(data).map_err(bad)?);
+        } else if topic == PLAN_DATA_TOPIC {
+            rec.plans.push(decode(data).map_err(bad)?);
+        } else if topic == TF_TOPIC {
+            rec.transforms.push(decode(data).map_err(bad)?);
+        }
+    }
+    Ok(())
+}
+
+fn decode<T: DeserializeOwned>(data: &[u8]) -> Result<T, serde_json::Error> {
+    serde_json::from_slice(data)
+}
+
+/// `drone/<id>` → `Some(id)`; [`GROUND_STATION`] or anything else → `None`.
+fn event_drone(name: &str) -> Option<u32> {
+    if name == GROUND_STATION {
+        return None;
+    }
+    name.strip_prefix("drone/").and_then(|id| id.parse().ok())
+}
