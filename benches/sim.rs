@@ -2,10 +2,11 @@
 //! (setpoint sampling, control law, mixer, RK4), one simulated second per iteration. The
 //! real-time factor is 1 s divided by the reported time.
 //!
-//! Each size is measured twice: by the wall clock, and by this thread's CPU time (Linux
-//! `CLOCK_THREAD_CPUTIME_ID`), which a machine shared with busy neighbours inflates far less
+//! Each size is measured twice: by the wall clock, and by this thread's CPU time
+//! (the `cpu-time` crate: Linux `CLOCK_THREAD_CPUTIME_ID`), which a machine shared with busy neighbours inflates far less
 //! (on an oversubscribed machine the wall clock counts the time other processes ran).
 
+use cpu_time::ThreadTime;
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use formation_gs::planner::trajectory::TrajectorySample;
 use formation_gs::sim::params::CrazyflieParams;
@@ -77,47 +78,15 @@ fn bench(c: &mut Criterion) {
                 let mut total = Duration::ZERO;
                 for _ in 0..iters {
                     let mut d = initial.clone();
-                    let start = thread_cpu_time();
+                    let start = ThreadTime::now();
                     fly_one_second(black_box(&refs), &mut d);
-                    total += thread_cpu_time().saturating_sub(start);
+                    total += start.elapsed();
                     black_box(&d);
                 }
                 total
             })
         });
     }
-}
-
-/// CPU time consumed by this thread so far.
-#[cfg(target_os = "linux")]
-fn thread_cpu_time() -> Duration {
-    #[repr(C)]
-    struct Timespec {
-        tv_sec: i64,
-        tv_nsec: i64,
-    }
-    unsafe extern "C" {
-        fn clock_gettime(clock_id: i32, tp: *mut Timespec) -> i32;
-    }
-    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
-    let mut ts = Timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec with the C layout on 64-bit Linux, the only
-    // place this is compiled.
-    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
-}
-
-/// Elsewhere, the wall clock since the first call.
-#[cfg(not(target_os = "linux"))]
-fn thread_cpu_time() -> Duration {
-    use std::sync::OnceLock;
-    use std::time::Instant;
-    static START: OnceLock<Instant> = OnceLock::new();
-    START.get_or_init(Instant::now).elapsed()
 }
 
 criterion_group!(benches, bench);

@@ -1,12 +1,12 @@
 //! Encoding one 100 Hz tick for 50 drones: a full-state setpoint each, plus the packed-pose
 //! broadcasts (2 poses per packet) that forward all 50 mocap poses. Target: < 50 µs.
 //!
-//! Measured twice: by the wall clock, and by this thread's CPU time (Linux
-//! `CLOCK_THREAD_CPUTIME_ID`), which a machine shared with busy neighbours inflates far less.
+//! Measured twice: by the wall clock, and by this thread's CPU time
+//! (the `cpu-time` crate: Linux `CLOCK_THREAD_CPUTIME_ID`), which a machine shared with busy neighbours inflates far less.
 
 use std::hint::black_box;
-use std::time::Duration;
 
+use cpu_time::ThreadTime;
 use crazyradio::Packet;
 use crazyradio::crtp::localization::pack_poses;
 use crazyradio::crtp::{FullState, PackedPose, Quaternion, Setpoint};
@@ -60,46 +60,14 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("encode_100hz_tick_50_drones_thread_cpu", |b| {
         b.iter_custom(|iters| {
-            let start = thread_cpu_ns();
+            let start = ThreadTime::now();
             for _ in 0..iters {
                 encode_tick(black_box(&setpoints), black_box(&poses), &mut out);
                 black_box(&out);
             }
-            Duration::from_nanos(thread_cpu_ns().saturating_sub(start))
+            start.elapsed()
         })
     });
-}
-
-/// This thread's CPU time in nanoseconds.
-#[cfg(target_os = "linux")]
-fn thread_cpu_ns() -> u64 {
-    #[repr(C)]
-    struct Timespec {
-        tv_sec: i64,
-        tv_nsec: i64,
-    }
-    unsafe extern "C" {
-        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
-    }
-    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
-    let mut ts = Timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes one timespec through a valid pointer; the struct matches
-    // the 64-bit Linux layout this cfg selects.
-    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-/// Elsewhere, the monotonic wall clock.
-#[cfg(not(target_os = "linux"))]
-fn thread_cpu_ns() -> u64 {
-    use std::sync::OnceLock;
-    use std::time::Instant;
-    static START: OnceLock<Instant> = OnceLock::new();
-    START.get_or_init(Instant::now).elapsed().as_nanos() as u64
 }
 
 criterion_group!(benches, bench);

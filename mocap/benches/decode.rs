@@ -2,11 +2,12 @@
 //! every body's pose read, as the client does per packet; plus encoding the same frame.
 //!
 //! Each benchmark runs twice: with criterion's wall clock, and with this thread's CPU time
-//! (Linux `CLOCK_THREAD_CPUTIME_ID`). On a machine shared with busy neighbours the wall clock
+//! (the `cpu-time` crate: Linux `CLOCK_THREAD_CPUTIME_ID`). On a machine shared with busy neighbours the wall clock
 //! also counts the time the thread waited for a core; CPU time is the cost of the code.
 
 use std::hint::black_box;
 
+use cpu_time::ThreadTime;
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use mocap::natnet::{self, Message, Version, owned};
@@ -77,45 +78,14 @@ fn cpu(c: &mut Criterion<ThreadCpuTime>) {
 #[derive(Clone, Copy)]
 struct ThreadCpuTime;
 
-#[cfg(target_os = "linux")]
-fn thread_cpu_ns() -> u64 {
-    #[repr(C)]
-    struct Timespec {
-        tv_sec: i64,
-        tv_nsec: i64,
-    }
-    unsafe extern "C" {
-        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
-    }
-    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
-    let mut ts = Timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes one timespec to a valid pointer; the layout matches the
-    // 64-bit Linux ABI this cfg selects.
-    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-#[cfg(not(target_os = "linux"))]
-fn thread_cpu_ns() -> u64 {
-    // Elsewhere, fall back to a monotonic wall clock.
-    use std::sync::OnceLock;
-    use std::time::Instant;
-    static START: OnceLock<Instant> = OnceLock::new();
-    START.get_or_init(Instant::now).elapsed().as_nanos() as u64
-}
-
 impl Measurement for ThreadCpuTime {
-    type Intermediate = u64;
+    type Intermediate = ThreadTime;
     type Value = u64;
-    fn start(&self) -> u64 {
-        thread_cpu_ns()
+    fn start(&self) -> ThreadTime {
+        ThreadTime::now()
     }
-    fn end(&self, start: u64) -> u64 {
-        thread_cpu_ns().saturating_sub(start)
+    fn end(&self, start: ThreadTime) -> u64 {
+        start.elapsed().as_nanos() as u64
     }
     fn add(&self, a: &u64, b: &u64) -> u64 {
         a + b
