@@ -13,12 +13,15 @@
 //!   the paper's sliding-mode controller (section 4).
 //! - [`recorder`]: the flight recorder: one crash-tolerant MCAP file per flight or dry run
 //!   (mocap, setpoints, link statistics, the plan as a Foxglove 3D scene, events), and its reader.
+//! - [`flight`]: the flight runtime: state machine, mocap in, 100 Hz setpoints and poses out
+//!   through one radio worker per dongle, safety detectors and responses, the simulated lab.
 //! - [`cli`]: the commands of the `formation-gs` binary, each over the modules above.
 //!
 //! The radio (`crazyradio`) and motion capture (`mocap`) live in their own crates and know
 //! nothing of planning or flights. Inside, everything is SI in a right-handed Z-up world frame.
 
 pub mod cli;
+pub mod flight;
 pub mod planner;
 pub mod recorder;
 pub mod scenario;

@@ -1,0 +1,236 @@
+//! The radio side of a flight: one worker task per dongle that sends each tick's packets and
+//! reports every ack, and the emergency stop, which goes around the workers' queues.
+//!
+//! A worker owns a bounded queue of ticks ([`RadioBatch`]). The tick never waits for the
+//! radio: if a worker is `rates.radio_queue` ticks behind, the new tick's packets are dropped
+//! (a stale setpoint is worth nothing and the next one is 10 ms away). The emergency stop
+//! cannot wait behind such a queue, so [`EmergencyStop`] holds the links themselves and
+//! sends at once from whoever fires it: first one unacknowledged broadcast per radio channel
+//! (every drone on it hears the same transfer), then an acknowledged unicast to each drone,
+//! whose ack confirms it. Once fired, the workers discard whatever is still queued. (Below
+//! the [`Link`], a USB dongle's own thread serializes requests; the stop then waits at most
+//! for the one transfer in progress, never for queued ticks.)
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+use crazyradio::Packet;
+use crazyradio::crtp::{SupervisorCommand, Uplink};
+use crazyradio::link::{BroadcastGroup, Link, Target};
+use tokio::sync::mpsc;
+
+/// One tick's packets for one dongle.
+#[derive(Debug, Default)]
+pub struct RadioBatch {
+    /// Unacknowledged broadcasts (packed external poses), sent first so the estimate is
+    /// corrected before the setpoint arrives.
+    pub broadcasts: Vec<(BroadcastGroup, Vec<Packet>)>,
+    /// (drone index, target, packet), sent in order and acknowledged.
+    pub unicast: Vec<(usize, Target, Packet)>,
+}
+
+/// What came back for one unicast packet.
+#[derive(Debug)]
+pub struct RadioReport {
+    pub drone: usize,
+    pub acked: bool,
+    pub downlink: Option<Packet>,
+}
+
+/// The sending side of one dongle's worker.
+#[derive(Debug)]
+pub struct RadioWorker {
+    pub name: String,
+    tx: mpsc::Sender<RadioBatch>,
+    dropped: u64,
+    sent: u64,
+}
+
+impl RadioWorker {
+    /// Starts the worker for `link`; reports go to `reports`.
+    pub fn spawn(
+        name: String,
+        link: Arc<dyn Link>,
+        queue: usize,
+        reports: mpsc::UnboundedSender<RadioReport>,
+        stopped: Arc<AtomicBool>,
+    ) -> Self {
+        let (tx, mut rx) = mpsc::channel::<RadioBatch>(queue.max(1));
+        tokio::spawn(async move {
+            while let Some(batch) = rx.recv().await {
+                if stopped.load(Ordering::SeqCst) {
+                    // Emergency-stopped: nothing queued before the stop may follow it.
+                    continue;
+                }
+                for (group, packets) in batch.broadcasts {
+                    if let Err(err) = link.broadcast(group, packets).await {
+                        tracing::warn!(%err, "broadcast failed");
+                    }
+                }
+                if batch.unicast.is_empty() {
+                    continue;
+                }
+                let drones: Vec<usize> = batch.unicast.iter().map(|(d, _, _)| *d).collect();
+                let sends = batch.unicast.into_iter().map(|(_, t, p)| (t, p)).collect();
+                let results = link.send_all(sends).await;
+                for (drone, result) in drones.into_iter().zip(results) {
+                    let report = match result {
+                        Ok(ack) => RadioReport {
+                            drone,
+                            acked: true,
+                            downlink: ack.downlink,
+                        },
+                        Err(_) => RadioReport {
+                            drone,
+                            acked: false,
+                            downlink: None,
+                        },
+                    };
+                    if reports.send(report).is_err() {
+                        return;
+                    }
+                }
+            }
+        });
+        Self {
+            name,
+            tx,
+            dropped: 0,
+            sent: 0,
+        }
+    }
+
+    /// Queues a tick's packets; `false` (and counted) when the worker is too far behind.
+    pub fn offer(&mut self, batch: RadioBatch) -> bool {
+        match self.tx.try_send(batch) {
+            Ok(()) => {
+                self.sent += 1;
+                true
+            }
+            Err(_) => {
+                self.dropped += 1;
+                false
+            }
+        }
+    }
+
+    /// Ticks waiting in the queue.
+    pub fn queued(&self) -> usize {
+        self.tx.max_capacity() - self.tx.capacity()
+    }
+
+    pub fn capacity(&self) -> usize {
+        self.tx.max_capacity()
+    }
+
+    /// (ticks queued, ticks dropped) so far.
+    pub fn counts(&self) -> (u64, u64) {
+        (self.sent, self.dropped)
+    }
+}
+
+/// What an emergency stop reached.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StopOutcome {
+    /// Broadcasts that went on the air (one per radio channel).
+    pub broadcasts: usize,
+    /// Drone indices whose unicast stop was acked.
+    pub acked: Vec<usize>,
+}
+
+/// The emergency stop: the links themselves, every drone's target, and the latch the
+/// runtime and the workers read.
+#[derive(Clone)]
+pub struct EmergencyStop {
+    links: Vec<Arc<dyn Link>>,
+    /// (link index, group) per distinct radio channel.
+    groups: Vec<(usize, BroadcastGroup)>,
+    /// (link index, target) per drone, in drone order.
+    drones: Vec<(usize, Target)>,
+    fired: Arc<AtomicBool>,
+    fired_at_ns: Arc<AtomicU64>,
+}
+
+impl std::fmt::Debug for EmergencyStop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EmergencyStop")
+            .field("drones", &self.drones.len())
+            .field("fired", &self.is_fired())
+            .finish()
+    }
+}
+
+/// Repeats of the unacknowledged broadcast: each may be lost on its own.
+const BROADCAST_REPEATS: usize = 3;
+
+impl EmergencyStop {
+    pub fn new(links: Vec<Arc<dyn Link>>, drones: Vec<(usize, Target)>) -> Self {
+        let mut groups: Vec<(usize, BroadcastGroup)> = Vec::new();
+        for (link, target) in &drones {
+            let group = BroadcastGroup {
+                channel: target.radio.channel,
+                rate: target.radio.rate,
+            };
+            if !groups.contains(&(*link, group)) {
+                groups.push((*link, group));
+            }
+        }
+        Self {
+            links,
+            groups,
+            drones,
+            fired: Arc::new(AtomicBool::new(false)),
+            fired_at_ns: Arc::new(AtomicU64::new(0)),
+        }
+    }
+
+    /// The latch: true once fired, forever.
+    pub fn is_fired(&self) -> bool {
+        self.fired.load(Ordering::SeqCst)
+    }
+
+    pub(crate) fn latch(&self) -> Arc<AtomicBool> {
+        self.fired.clone()
+    }
+
+    /// Flight time (ns) of the first firing, as told by the caller.
+    pub fn fired_at_ns(&self) -> u64 {
+        self.fired_at_ns.load(Ordering::SeqCst)
+    }
+
+    /// Stops every motor now. `t_ns` is the caller's flight time, kept for the timeline.
+    pub async fn fire(&self, t_ns: u64) -> StopOutcome {
+        if !self.fired.swap(true, Ordering::SeqCst) {
+            self.fired_at_ns.store(t_ns, Ordering::SeqCst);
+        }
+        let stop = Uplink::Supervisor {
+            command: SupervisorCommand::EmergencyStop,
+            legacy: false,
+        };
+        // Encoding a fixed one-byte command cannot fail; fall back to nothing rather than panic.
+        let Ok(packet) = stop.encode() else {
+            return StopOutcome {
+                broadcasts: 0,
+                acked: Vec::new(),
+            };
+        };
+        let mut broadcasts = 0;
+        for (link, group) in &self.groups {
+            let packets = vec![packet.clone(); BROADCAST_REPEATS];
+            if self.links[*link].broadcast(*group, packets).await.is_ok() {
+                broadcasts += 1;
+            }
+        }
+        let mut acked = Vec::new();
+        for (i, (link, target)) in self.drones.iter().enumerate() {
+            if self.links[*link]
+                .send(*target, packet.clone())
+                .await
+                .is_ok()
+            {
+                acked.push(i);
+            }
+        }
+        StopOutcome { broadcasts, acked }
+    }
+}

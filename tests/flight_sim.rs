@@ -1,0 +1,126 @@
+//! A whole flight of lab-square on the simulated lab: four simulated Crazyflies on two
+//! simulated radios, fed by a simulated mocap, flown by the flight runtime through CRTP on
+//! tokio's paused clock (a 25 s flight runs in a few seconds, the same every time).
+
+use std::path::Path;
+
+use formation_gs::flight::{EventKind, FlightState, LabConfig, Pace, SimulatedFlight};
+use formation_gs::planner::plan::plan;
+use formation_gs::scenario::Scenario;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[tokio::test(start_paused = true)]
+async fn lab_square_is_flown_end_to_end_and_lands() {
+    let scenario = Scenario::load(root().join("config/scenarios/lab-square.toml")).unwrap();
+    let r_safe = scenario.planner.r_safe;
+    let plan = plan(&scenario).unwrap();
+    let config = LabConfig::load(root().join("config/lab.toml")).unwrap();
+    let sim = SimulatedFlight::new(plan, config, &|_, _| {}, Pace::Speed(1.0)).unwrap();
+    let drones = sim.drones.clone();
+    let report = sim.flight.run().await;
+    for e in &report.events {
+        println!("{e}");
+    }
+    for d in &report.drones {
+        println!(
+            "drone {}: rms {:.1} mm, max {:.1} mm over {} samples",
+            d.id, d.rms_error_mm, d.max_error_mm, d.samples
+        );
+    }
+    println!(
+        "min separation {:?}, radios {:?}",
+        report.min_separation_m, report.radios
+    );
+    assert_eq!(report.final_state, FlightState::Done);
+
+    // The timeline: the five transitions in order, times increasing, no fault.
+    let transitions: Vec<&str> = report
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::Transition)
+        .map(|e| e.message.as_str())
+        .collect();
+    let expected = [
+        "planned → preflight",
+        "preflight → takeoff",
+        "takeoff → formation",
+        "formation → landing",
+        "landing → done",
+    ];
+    assert_eq!(transitions.len(), expected.len(), "{transitions:?}");
+    for (got, want) in transitions.iter().zip(expected) {
+        assert!(got.starts_with(want), "{got} is not {want}");
+    }
+    assert!(report.events.windows(2).all(|w| w[0].t <= w[1].t));
+    assert!(
+        report
+            .events
+            .iter()
+            .all(|e| matches!(e.kind, EventKind::Transition | EventKind::Preflight)),
+        "a fault in a clean flight: {:?}",
+        report.events
+    );
+    let t_of = |prefix: &str| {
+        report
+            .events
+            .iter()
+            .find(|e| e.message.starts_with(prefix))
+            .unwrap()
+            .t
+    };
+    // Takeoff plus hover (3.5 s) before the formation, the plan's ~17 s in formation.
+    let takeoff = t_of("preflight → takeoff");
+    let formation = t_of("takeoff → formation");
+    assert!(
+        (formation - takeoff - 3.5).abs() < 0.02,
+        "{takeoff} {formation}"
+    );
+    let landing = t_of("formation → landing");
+    assert!(
+        (15.0..25.0).contains(&(landing - formation)),
+        "formation lasted {}",
+        landing - formation
+    );
+
+    // Every drone down, motors stopped.
+    for (id, cf) in &drones {
+        let pose = cf.true_pose();
+        let status = cf.status();
+        assert!(
+            pose.position.z < 0.05,
+            "drone {id} at z = {}",
+            pose.position.z
+        );
+        assert!(
+            status.motors.iter().all(|&m| m == 0.0),
+            "drone {id} motors {:?}",
+            status.motors
+        );
+    }
+
+    // Flown against planned, horizontal, over the whole trajectory.
+    for d in &report.drones {
+        assert!(d.samples > 1000, "drone {} {} samples", d.id, d.samples);
+        assert!(
+            d.rms_error_mm < 30.0,
+            "drone {} rms {} mm",
+            d.id,
+            d.rms_error_mm
+        );
+        assert!(
+            d.max_error_mm < 60.0,
+            "drone {} max {} mm",
+            d.id,
+            d.max_error_mm
+        );
+    }
+    let min_sep = report.min_separation_m.unwrap();
+    assert!(
+        min_sep >= r_safe,
+        "drones came {min_sep} m close, r_safe {r_safe}"
+    );
+    assert!(report.radios.iter().all(|r| r.ticks_dropped == 0));
+}
