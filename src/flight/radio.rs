@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use crazyradio::Packet;
 use crazyradio::crtp::{SupervisorCommand, Uplink};
-use crazyradio::link::{BroadcastGroup, Link, Target};
+use crazyradio::link::{BroadcastGroup, Link, LinkFuture, Target};
 use tokio::sync::mpsc;
 
 /// One tick's packets for one dongle.
@@ -214,23 +214,62 @@ impl EmergencyStop {
                 acked: Vec::new(),
             };
         };
-        let mut broadcasts = 0;
-        for (link, group) in &self.groups {
-            let packets = vec![packet.clone(); BROADCAST_REPEATS];
-            if self.links[*link].broadcast(*group, packets).await.is_ok() {
-                broadcasts += 1;
-            }
-        }
-        let mut acked = Vec::new();
-        for (i, (link, target)) in self.drones.iter().enumerate() {
-            if self.links[*link]
-                .send(*target, packet.clone())
-                .await
-                .is_ok()
-            {
-                acked.push(i);
-            }
-        }
+        // Every radio at once: one dongle's airtime must not delay another's stop.
+        let sends: Vec<LinkFuture<'_, bool>> = self
+            .groups
+            .iter()
+            .map(|(link, group)| {
+                let packets = vec![packet.clone(); BROADCAST_REPEATS];
+                let fut = self.links[*link].broadcast(*group, packets);
+                Box::pin(async move { fut.await.is_ok() }) as LinkFuture<'_, bool>
+            })
+            .collect();
+        let broadcasts = join_all(sends).await.into_iter().filter(|ok| *ok).count();
+        let confirms: Vec<LinkFuture<'_, Vec<usize>>> = (0..self.links.len())
+            .map(|link| {
+                let packet = packet.clone();
+                Box::pin(async move {
+                    let mut acked = Vec::new();
+                    for (i, (l, target)) in self.drones.iter().enumerate() {
+                        if *l == link
+                            && self.links[link].send(*target, packet.clone()).await.is_ok()
+                        {
+                            acked.push(i);
+                        }
+                    }
+                    acked
+                }) as LinkFuture<'_, Vec<usize>>
+            })
+            .collect();
+        let mut acked: Vec<usize> = join_all(confirms).await.into_iter().flatten().collect();
+        acked.sort_unstable();
         StopOutcome { broadcasts, acked }
     }
+}
+
+/// Polls every future until all are done; results in order. (Ten lines instead of a crate.)
+async fn join_all<T>(futures: Vec<LinkFuture<'_, T>>) -> Vec<T> {
+    let mut pending: Vec<Option<LinkFuture<'_, T>>> = futures.into_iter().map(Some).collect();
+    let mut results: Vec<Option<T>> = pending.iter().map(|_| None).collect();
+    std::future::poll_fn(|cx| {
+        let mut all_done = true;
+        for (slot, result) in pending.iter_mut().zip(results.iter_mut()) {
+            if let Some(fut) = slot {
+                match fut.as_mut().poll(cx) {
+                    std::task::Poll::Ready(v) => {
+                        *result = Some(v);
+                        *slot = None;
+                    }
+                    std::task::Poll::Pending => all_done = false,
+                }
+            }
+        }
+        if all_done {
+            std::task::Poll::Ready(())
+        } else {
+            std::task::Poll::Pending
+        }
+    })
+    .await;
+    results.into_iter().flatten().collect()
 }

@@ -188,6 +188,8 @@ struct DroneRt {
     fired: Vec<EventKind>,
     track: Vec<TrackSample>,
     last_seen: Option<[f64; 3]>,
+    /// When mocap last saw the body (valid), flight time.
+    last_seen_at: Option<Duration>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -279,6 +281,7 @@ impl Flight {
                 fired: Vec::new(),
                 track: Vec::new(),
                 last_seen: None,
+                last_seen_at: None,
             });
         }
         let dongle_names = links.iter().map(|(d, _)| format!("{d:?}")).collect();
@@ -422,8 +425,9 @@ impl Flight {
                     .collect()
             };
             for (d, p) in self.drones.iter_mut().zip(&poses) {
-                if let Some((pos, _, _)) = p {
+                if let Some((pos, _, seen)) = p {
                     d.last_seen = Some(*pos);
+                    d.last_seen_at = Some(*seen);
                 }
             }
             let fresh = |p: &Option<([f64; 3], Quaternion, Duration)>| {
@@ -451,7 +455,7 @@ impl Flight {
                     phase = Phase::Ended;
                 }
                 self.publish_backlog(&workers);
-                self.pace(started, t).await;
+                pace(self.pace, self.config.rates.tick_hz, started, t).await;
                 continue;
             }
 
@@ -491,12 +495,17 @@ impl Flight {
             );
             if airborne {
                 for (i, d) in self.drones.iter().enumerate() {
-                    if fresh(&poses[i]).is_none() {
-                        let age = poses[i]
-                            .map(|(_, _, seen)| {
-                                format!("{:.0} ms", t.saturating_sub(seen).as_secs_f64() * 1e3)
-                            })
-                            .unwrap_or_else(|| "not tracked".into());
+                    // A body Motive flags lost is absent from the table at once; a frame
+                    // or two of occlusion is normal, so loss is counted from the last
+                    // valid sighting.
+                    let unseen = d
+                        .last_seen_at
+                        .map_or(Duration::MAX, |seen| t.saturating_sub(seen));
+                    if unseen.as_secs_f64() > limits.tracking_timeout_s {
+                        let age = d
+                            .last_seen_at
+                            .map(|_| format!("unseen for {:.0} ms", unseen.as_secs_f64() * 1e3))
+                            .unwrap_or_else(|| "never seen".into());
                         faults.push((
                             i,
                             EventKind::TrackingLoss,
@@ -596,7 +605,7 @@ impl Flight {
                     let t_ns = u64::try_from(t.as_nanos()).unwrap_or(u64::MAX);
                     self.stop.fire(t_ns).await;
                     // The next tick records the stop and the transition.
-                    self.pace(started, t).await;
+                    pace(self.pace, self.config.rates.tick_hz, started, t).await;
                     continue;
                 }
                 Some(Response::LandAll) => {
@@ -875,7 +884,7 @@ impl Flight {
                 }
             }
             self.publish_backlog(&workers);
-            self.pace(started, t).await;
+            pace(self.pace, self.config.rates.tick_hz, started, t).await;
         }
         // Let the workers send the last tick's packets.
         tokio::task::yield_now().await;
@@ -948,18 +957,6 @@ impl Flight {
         let mut b = self.backlog.lock().unwrap_or_else(PoisonError::into_inner);
         b.clear();
         b.extend(workers.iter().map(|w| (w.queued(), w.capacity())));
-    }
-
-    async fn pace(&self, started: tokio::time::Instant, t: Duration) {
-        match self.pace {
-            Pace::Speed(s) if s.is_finite() && s > 0.0 => {
-                let next = (t + Duration::from_secs_f64(1.0 / self.config.rates.tick_hz))
-                    .as_secs_f64()
-                    / s;
-                tokio::time::sleep_until(started + Duration::from_secs_f64(next)).await;
-            }
-            _ => tokio::task::yield_now().await,
-        }
     }
 
     fn take_report(&mut self, report: RadioReport, t: Duration) {
@@ -1125,6 +1122,17 @@ impl Flight {
             ));
         }
         Ok(())
+    }
+}
+
+/// Waits for the next tick as `pace` says.
+async fn pace(pace: Pace, tick_hz: f64, started: tokio::time::Instant, t: Duration) {
+    match pace {
+        Pace::Speed(s) if s.is_finite() && s > 0.0 => {
+            let next = (t + Duration::from_secs_f64(1.0 / tick_hz)).as_secs_f64() / s;
+            tokio::time::sleep_until(started + Duration::from_secs_f64(next)).await;
+        }
+        _ => tokio::task::yield_now().await,
     }
 }
 
