@@ -159,7 +159,7 @@ fn check(v: &Value, k: &K, path: &str) -> Result<(), String> {
             _ => return fail("a duration {sec, nsec 0..=999999999}"),
         },
         Enum(max) => {
-            if !v.as_u64().is_some_and(|n| n <= *max) {
+            if v.as_u64().is_none_or(|n| n > *max) {
                 return fail(&format!("an enum value 0..={max}"));
             }
         }
