@@ -18,6 +18,8 @@ enum Command {
     Plan(formation_gs::cli::plan::PlanArgs),
     /// Plan a scenario and fly it with simulated Crazyflies: tracking, formation error, fig. 11.
     Simulate(formation_gs::cli::simulate::SimulateArgs),
+    /// Plan a scenario and fly it on the simulated lab through the flight runtime (CRTP, mocap).
+    Fly(formation_gs::cli::fly::FlyArgs),
     /// Crazyradio: `radio scan` lists dongles and finds Crazyflies, `radio ping URI` checks one.
     Radio(formation_gs::cli::radio::RadioArgs),
     /// Motion capture: `mocap listen` connects to Motive and prints (and records) what it sends.
@@ -51,6 +53,7 @@ fn main() -> ExitCode {
     let result: anyhow::Result<ExitCode> = match cli.command {
         Command::Plan(args) => formation_gs::cli::plan::run(args),
         Command::Simulate(args) => formation_gs::cli::simulate::run(args),
+        Command::Fly(args) => formation_gs::cli::fly::run(args),
         Command::Radio(args) => formation_gs::cli::radio::run(args),
         Command::Mocap(args) => formation_gs::cli::mocap::run_mocap(args),
         Command::NatnetServe(args) => formation_gs::cli::mocap::run_natnet_serve(args),

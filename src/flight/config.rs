@@ -213,7 +213,7 @@ impl Default for ResponsesConfig {
 }
 
 /// Everything a flight needs to know about the lab.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LabConfig {
     /// The drones; when empty, every plan drone `id` gets
@@ -223,18 +223,6 @@ pub struct LabConfig {
     pub rates: RatesConfig,
     pub limits: LimitsConfig,
     pub responses: ResponsesConfig,
-}
-
-impl Default for LabConfig {
-    fn default() -> Self {
-        Self {
-            drones: Vec::new(),
-            profile: ProfileConfig::default(),
-            rates: RatesConfig::default(),
-            limits: LimitsConfig::default(),
-            responses: ResponsesConfig::default(),
-        }
-    }
 }
 
 /// A drone as the runtime addresses it, resolved from the config.
@@ -321,7 +309,7 @@ impl LabConfig {
             return bad("rates.radio_queue", "must be at least 1");
         }
         let period = self.rates.vbat_period_ms;
-        if !(10..=2550).contains(&period) || period % 10 != 0 {
+        if !(10..=2550).contains(&period) || !period.is_multiple_of(10) {
             return bad(
                 "rates.vbat_period_ms",
                 "must be a multiple of 10 from 10 to 2550 (the log block's unit is 10 ms)",

@@ -168,6 +168,9 @@ impl FlightHandle {
     }
 }
 
+/// A drone's latest mocap pose, if tracked: position, orientation, when seen.
+type Sighting = Option<([f64; 3], Quaternion, Duration)>;
+
 /// The block id the runtime logs `pm.vbat` in.
 const VBAT_BLOCK: u8 = 1;
 /// Null packets sent to fetch one reply before giving up on it.
@@ -284,7 +287,13 @@ impl Flight {
                 last_seen_at: None,
             });
         }
-        let dongle_names = links.iter().map(|(d, _)| format!("{d:?}")).collect();
+        let dongle_names = links
+            .iter()
+            .map(|(d, _)| match d {
+                Dongle::Index(i) => format!("radio://{i}"),
+                Dongle::Serial(serial) => format!("radio://{serial}"),
+            })
+            .collect();
         let links: Vec<Arc<dyn Link>> = links.into_iter().map(|(_, l)| l).collect();
         let stop = EmergencyStop::new(links.clone(), targets);
         let (state_tx, _) = watch::channel(FlightState::Planned);
@@ -608,31 +617,31 @@ impl Flight {
                     pace(self.pace, self.config.rates.tick_hz, started, t).await;
                     continue;
                 }
-                Some(Response::LandAll) => {
-                    if !matches!(phase, Phase::Landing { .. }) {
-                        land_now = Some(true);
-                    }
+                Some(Response::LandAll) if !matches!(phase, Phase::Landing { .. }) => {
+                    land_now = Some(true);
                 }
-                Some(Response::Hold) => {
-                    if phase == Phase::Formation && hold.is_none() {
-                        let points = setpoints
-                            .as_ref()
-                            .map(|sp| sp.iter().map(|s| s.position).collect())
-                            .unwrap_or_default();
-                        tl.record(Event {
-                            t: ts,
-                            drone: None,
-                            kind: EventKind::Command,
-                            message: format!(
-                                "holding every drone at its setpoint; landing in {:.1} s unless cleared",
-                                limits.hold_timeout_s
-                            ),
-                            response: Some(Response::Hold),
-                        });
-                        hold = Some((t, points));
-                    }
+                // In takeoff the high-level commander hovers at the top by itself: holding
+                // is not starting the formation.
+                Some(Response::Hold)
+                    if matches!(phase, Phase::Formation | Phase::Takeoff) && hold.is_none() =>
+                {
+                    let points = setpoints
+                        .as_ref()
+                        .map(|sp| sp.iter().map(|s| s.position).collect())
+                        .unwrap_or_default();
+                    tl.record(Event {
+                        t: ts,
+                        drone: None,
+                        kind: EventKind::Command,
+                        message: format!(
+                            "holding every drone where it is; landing in {:.1} s unless cleared",
+                            limits.hold_timeout_s
+                        ),
+                        response: Some(Response::Hold),
+                    });
+                    hold = Some((t, points));
                 }
-                None => {}
+                _ => {}
             }
             if let Some((since, _)) = &hold
                 && t.saturating_sub(*since).as_secs_f64() >= limits.hold_timeout_s
@@ -985,10 +994,8 @@ impl Flight {
     /// Packed-pose broadcasts per radio channel, two drones per packet.
     fn pose_broadcasts(
         &self,
-        poses: &[Option<([f64; 3], Quaternion, Duration)>],
-        fresh: &dyn Fn(
-            &Option<([f64; 3], Quaternion, Duration)>,
-        ) -> Option<([f64; 3], Quaternion, Duration)>,
+        poses: &[Sighting],
+        fresh: &dyn Fn(&Sighting) -> Sighting,
         batches: &mut [RadioBatch],
     ) {
         let mut groups: Vec<(usize, BroadcastGroup, Vec<PackedPose>)> = Vec::new();

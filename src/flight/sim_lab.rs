@@ -150,8 +150,8 @@ fn offset_poses(bytes: &[u8], id: u8, offset: [f64; 3]) -> Option<AckPayload> {
         .map(|p| {
             let mut p = *p;
             if p.id == id {
-                for k in 0..3 {
-                    p.position[k] += offset[k];
+                for (x, dx) in p.position.iter_mut().zip(offset) {
+                    *x += dx;
                 }
             }
             p

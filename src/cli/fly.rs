@@ -1,0 +1,111 @@
+//! `formation-gs fly SCENARIO [--lab config/lab.toml] [--speed N] [--json FILE]`: plan a
+//! scenario and fly it on the simulated lab (simulated Crazyflies behind the simulated radio,
+//! simulated mocap) through the flight runtime, exactly as it would fly real drones; print
+//! the state transitions and events with their flight times, and per drone the flown
+//! horizontal position error against the plan.
+//!
+//! Exit status: 0 when the flight ended with every drone landed (done), 1 when it was
+//! aborted or emergency-stopped (the events say why), 2 on bad input.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+
+use crate::flight::{FlightState, LabConfig, Pace, SimulatedFlight};
+use crate::planner::plan;
+use crate::scenario::Scenario;
+
+/// Arguments of `fly`.
+#[derive(Debug, clap::Args)]
+pub struct FlyArgs {
+    /// Scenario file (TOML, or JSON when it ends in .json).
+    pub scenario: PathBuf,
+    /// Lab config (drones, radios, limits, responses); the built-in defaults when absent.
+    #[arg(long, value_name = "FILE")]
+    pub lab: Option<PathBuf>,
+    /// Flight time per wall-clock time: 1 is real time, 0 runs as fast as the machine can.
+    #[arg(long, default_value_t = 0.0, value_name = "N")]
+    pub speed: f64,
+    /// Write the flight report (events, per-drone tracks) as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+pub fn run(args: FlyArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        args.speed.is_finite() && args.speed >= 0.0,
+        "--speed must be a number ≥ 0 (0: as fast as possible), not {}",
+        args.speed
+    );
+    let scenario = Scenario::load(&args.scenario)?;
+    let config = match &args.lab {
+        Some(path) => LabConfig::load(path)?,
+        None => LabConfig::default(),
+    };
+    let plan =
+        plan::plan(&scenario).with_context(|| format!("planning {}", args.scenario.display()))?;
+    let pace = if args.speed > 0.0 {
+        Pace::Speed(args.speed)
+    } else {
+        Pace::Unpaced
+    };
+    let sim = SimulatedFlight::new(plan, config, &|_, _| {}, pace)?;
+    // One thread: unpaced, the tick yields and the radio workers and mocap task run before
+    // it comes round again, as on the simulated clock in the tests; paced, one core is
+    // plenty for a 100 Hz tick.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    let report = runtime.block_on(sim.flight.run());
+
+    let mut out = String::new();
+    let _ = writeln!(out, "flight of {} on the simulated lab", report.scenario);
+    for e in &report.events {
+        let _ = writeln!(out, "{e}");
+    }
+    let _ = writeln!(
+        out,
+        "\nflown vs planned, horizontal, during the planned trajectory (mm):"
+    );
+    let _ = writeln!(out, "  drone      rms      max  samples");
+    for d in &report.drones {
+        let _ = writeln!(
+            out,
+            "  {:>5} {:>8.1} {:>8.1} {:>8}",
+            d.id, d.rms_error_mm, d.max_error_mm, d.samples
+        );
+    }
+    if let Some(s) = report.min_separation_m {
+        let _ = writeln!(
+            out,
+            "minimum separation during the formation: {:.0} mm (r_safe {:.0} mm)",
+            s * 1e3,
+            scenario.planner.r_safe * 1e3
+        );
+    }
+    for r in &report.radios {
+        let _ = writeln!(
+            out,
+            "radio {}: {} ticks sent, {} dropped (queue full)",
+            r.dongle, r.ticks_sent, r.ticks_dropped
+        );
+    }
+    let _ = writeln!(
+        out,
+        "ended {} at {:.2} s",
+        report.final_state, report.duration_s
+    );
+    print!("{out}");
+    if let Some(path) = &args.json {
+        let json = serde_json::to_string_pretty(&report).context("serializing the report")?;
+        std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(if report.final_state == FlightState::Done {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}

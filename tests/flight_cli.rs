@@ -1,0 +1,84 @@
+//! `formation-gs fly`: a clean flight exits 0 and prints the timeline and the errors; a
+//! flight a safety response ends exits 1; bad input exits 2 with a message naming it.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_formation-gs");
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn fly(lab: &Path) -> (i32, String, String) {
+    let out = Command::new(BIN)
+        .arg("fly")
+        .arg(root().join("config/scenarios/lab-square.toml"))
+        .arg("--lab")
+        .arg(lab)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn temp_lab(name: &str, edit: impl Fn(String) -> String) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("config/lab.toml")).unwrap();
+    let path = std::env::temp_dir().join(format!("flight_cli_{}_{name}.toml", std::process::id()));
+    std::fs::write(&path, edit(text)).unwrap();
+    path
+}
+
+#[test]
+fn a_clean_flight_exits_0_with_timeline_and_errors() {
+    let (code, stdout, stderr) = fly(&root().join("config/lab.toml"));
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    for line in [
+        "planned → preflight",
+        "takeoff → formation",
+        "landing → done",
+        "rms",
+        "ended done",
+    ] {
+        assert!(stdout.contains(line), "no `{line}` in\n{stdout}");
+    }
+    // One row per drone with its rms and max in mm.
+    let rows = stdout
+        .lines()
+        .filter(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            f.len() == 4 && f.iter().all(|x| x.parse::<f64>().is_ok())
+        })
+        .count();
+    assert_eq!(rows, 4, "{stdout}");
+}
+
+#[test]
+fn a_geofence_fault_exits_1_and_says_what_happened() {
+    let lab = temp_lab("fence", |t| {
+        t.replace("min = [-0.5, -0.5, -0.2]", "min = [1.0, -0.5, -0.2]")
+    });
+    let (code, stdout, stderr) = fly(&lab);
+    let _ = std::fs::remove_file(&lab);
+    assert_eq!(code, 1, "{stdout}\n{stderr}");
+    assert!(stdout.contains("geofence"), "{stdout}");
+    assert!(stdout.contains("→ land all"), "{stdout}");
+    assert!(stdout.contains("ended aborted"), "{stdout}");
+}
+
+#[test]
+fn a_bad_lab_config_exits_2_naming_the_field() {
+    let lab = temp_lab("bad", |t| {
+        t.replace("deviation_m = 0.3", "deviation_m = -0.3")
+    });
+    let (code, stdout, stderr) = fly(&lab);
+    let _ = std::fs::remove_file(&lab);
+    assert_eq!(code, 2, "{stdout}\n{stderr}");
+    assert!(stderr.contains("limits.deviation_m"), "{stderr}");
+    let (code, _, stderr) = fly(Path::new("/nonexistent/lab.toml"));
+    assert_eq!(code, 2);
+    assert!(stderr.contains("/nonexistent/lab.toml"), "{stderr}");
+}
