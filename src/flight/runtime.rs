@@ -23,7 +23,6 @@
 //! notify-setpoint-stop and the land command in one radio trip, because the firmware stops
 //! the motors if no high-level command follows the hand-back within its next 10 ms tick.
 
-use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
@@ -800,7 +799,7 @@ impl Flight {
                     "plan flown"
                 };
                 self.go(&mut tl, ts, FlightState::Landing, why);
-                for (i, d) in self.drones.iter().enumerate() {
+                for i in 0..self.drones.len() {
                     let z_now = poses[i].map(|(p, _, _)| p[2]).unwrap_or(profile.altitude);
                     // A shorter descent from lower down keeps the landing speed.
                     let duration =
@@ -810,7 +809,6 @@ impl Flight {
                             remain_valid: Duration::from_millis(100),
                         }));
                     }
-                    let _ = d;
                     unicast[i].push(encode(HighLevel::Land {
                         group_mask: 0,
                         height: 0.0,
@@ -1203,11 +1201,4 @@ fn severer(a: Response, b: Response) -> Response {
         Response::EmergencyStop => 2,
     };
     if rank(b) > rank(a) { b } else { a }
-}
-
-#[allow(dead_code)]
-fn _assert_send() {
-    fn is_send<T: Send>() {}
-    is_send::<FlightReport>();
-    let _ = Ordering::SeqCst;
 }
