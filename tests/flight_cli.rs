@@ -57,16 +57,19 @@ fn a_clean_flight_exits_0_with_timeline_and_errors() {
 }
 
 #[test]
-fn a_geofence_fault_exits_1_and_says_what_happened() {
+fn a_plan_outside_the_geofence_exits_1_and_says_why() {
     let lab = temp_lab("fence", |t| {
         t.replace("min = [-0.5, -0.5, -0.2]", "min = [1.0, -0.5, -0.2]")
     });
     let (code, stdout, stderr) = fly(&lab);
     let _ = std::fs::remove_file(&lab);
     assert_eq!(code, 1, "{stdout}\n{stderr}");
-    assert!(stdout.contains("geofence"), "{stdout}");
-    assert!(stdout.contains("→ land all"), "{stdout}");
+    assert!(stdout.contains("leaves the geofence"), "{stdout}");
     assert!(stdout.contains("ended aborted"), "{stdout}");
+    assert!(
+        !stdout.contains("→ takeoff"),
+        "refused before takeoff: {stdout}"
+    );
 }
 
 #[test]

@@ -161,12 +161,42 @@ async fn a_drone_pushed_off_course_is_a_deviation() {
 }
 
 #[tokio::test(start_paused = true)]
-async fn a_plan_point_outside_a_tightened_geofence_stops_every_motor() {
+async fn a_plan_leaving_a_tightened_geofence_is_refused_before_takeoff() {
     // The goals of drones 1 and 4 are at x = 0.5 m: a fence from x = 1 m cuts the plan's end.
     let mut config = lab();
     config.limits.geofence.min[0] = 1.0;
+    let out = fly(config, &|_, _| {}, &[]).await;
+    let r = &out.report;
+    assert_eq!(r.final_state, FlightState::Aborted);
+    let refused = faults_of(r, EventKind::Preflight);
+    assert_eq!(refused.len(), 1, "{refused:?}");
+    assert_eq!(refused[0].drone, Some(1));
+    assert!(
+        refused[0].message.contains("leaves the geofence"),
+        "{}",
+        refused[0].message
+    );
+    for (_, cf) in &out.drones {
+        assert!(cf.true_pose().position.z < 0.01, "nobody took off");
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_drone_pushed_out_of_the_geofence_stops_every_motor() {
+    // Drone 1 flies y ∈ [2.5, 3.0] m; the fence starts 0.2 m below that, so the plan is
+    // inside. Its poses heard 0.5 m off in +y push it 0.5 m towards −y, out of the fence.
+    let mut config = lab();
+    config.limits.geofence.min[1] = 2.3;
+    config.limits.deviation_m = 2.0;
     config.responses.geofence = Response::EmergencyStop;
     let sim = SimulatedFlight::new(lab_square(), config, &|_, _| {}, Pace::Speed(1.0)).unwrap();
+    sim.faults.schedule(
+        FAULT_AT,
+        Fault::OffsetPoses {
+            drone: 1,
+            offset: [0.0, 0.5, 0.0],
+        },
+    );
     let faults = sim.faults.clone();
     let drones = sim.drones.clone();
     let report = sim.flight.run().await;
@@ -174,22 +204,19 @@ async fn a_plan_point_outside_a_tightened_geofence_stops_every_motor() {
         println!("{e}");
     }
     let fence = faults_of(&report, EventKind::Geofence);
-    assert!(!fence.is_empty());
+    assert_eq!(fence.len(), 1, "{fence:?}");
+    assert_eq!(fence[0].drone, Some(1));
     assert!(
-        fence[0].message.contains("planned point"),
+        fence[0].message.contains("outside the geofence"),
         "{}",
         fence[0].message
     );
-    assert!(matches!(fence[0].drone, Some(1 | 4)));
     assert_eq!(fence[0].response, Some(Response::EmergencyStop));
-    let formation = transition_to(&report, "takeoff → formation");
-    assert!(
-        fence[0].t > formation + 5.0,
-        "late in the plan: {}",
-        fence[0].t
-    );
+    let after = fence[0].t - FAULT_AT.as_secs_f64();
+    assert!(after > 0.0 && after < 1.5, "detected {after} s after");
     assert_eq!(report.final_state, FlightState::EmergencyStopped);
     for (id, cf) in &drones {
+        // Every drone heard the stop in the tick it was fired, the one after the detection.
         let heard = faults.stop_heard(*id).expect("stop heard");
         assert!(
             (heard.as_secs_f64() - fence[0].t).abs() < 0.011,

@@ -380,8 +380,11 @@ impl Flight {
         );
         // The request/answer part of preflight runs before the tick: it needs no time to
         // pass (a Crazyflie answers in the next ack), only the radio.
-        let mut preflight_failed = None;
+        let mut preflight_failed = self.plan_outside_fence();
         for i in 0..self.drones.len() {
+            if preflight_failed.is_some() {
+                break;
+            }
             if let Err(why) = self.connect(i).await {
                 preflight_failed = Some((i, why));
                 break;
@@ -1034,6 +1037,32 @@ impl Flight {
                 batches[w].broadcasts.push((group, packets));
             }
         }
+    }
+
+    /// The first point of any drone's flight (the planned trajectory at altitude, the
+    /// vertical takeoff and landing) outside the geofence: a plan that leaves the fence is
+    /// refused before takeoff rather than stopped half way.
+    fn plan_outside_fence(&self) -> Option<(usize, String)> {
+        const STEP: f64 = 0.05;
+        let fence = &self.config.limits.geofence;
+        for (i, d) in self.drones.iter().enumerate() {
+            let r = &d.reference;
+            let steps = ((r.duration() / STEP).ceil() as usize).max(1);
+            for k in 0..=steps {
+                let t = (k as f64 * STEP).min(r.duration());
+                let p: [f64; 3] = r.sample(t).position.into();
+                if !fence.contains(p) {
+                    return Some((
+                        i,
+                        format!(
+                            "the plan leaves the geofence at ({:.2}, {:.2}, {:.2}) m, {:.2} s into the flight",
+                            p[0], p[1], p[2], t
+                        ),
+                    ));
+                }
+            }
+        }
+        None
     }
 
     /// Preflight over the radio for drone `i`: it answers (protocol version), and its
