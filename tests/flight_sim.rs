@@ -101,7 +101,11 @@ async fn lab_square_is_flown_end_to_end_and_lands() {
         );
     }
 
-    // Flown against planned, horizontal, over the whole trajectory.
+    // Flown against planned, horizontal, over the whole trajectory. Measured: rms 3–15 mm,
+    // max ≤ 17 mm per drone (drone 2's steady ~15 mm is the estimator's accelerometer bias
+    // against the 1 cm external-pose trust). The bounds are twice the worst rms and over
+    // three times the worst max: room for a seed or a controller tweak, and still a
+    // tenth of the 0.3 m deviation limit, so a broken feed-forward or frame would fail.
     for d in &report.drones {
         assert!(d.samples > 1000, "drone {} {} samples", d.id, d.samples);
         assert!(
@@ -123,4 +127,46 @@ async fn lab_square_is_flown_end_to_end_and_lands() {
         "drones came {min_sep} m close, r_safe {r_safe}"
     );
     assert!(report.radios.iter().all(|r| r.ticks_dropped == 0));
+}
+
+async fn fly_lab_square(loss: f64) -> formation_gs::flight::FlightReport {
+    let scenario = Scenario::load(root().join("config/scenarios/lab-square.toml")).unwrap();
+    let plan = plan(&scenario).unwrap();
+    let config = LabConfig::load(root().join("config/lab.toml")).unwrap();
+    let sim = SimulatedFlight::new(plan, config, &|_, _| {}, Pace::Speed(1.0)).unwrap();
+    for link in &sim.links {
+        link.with_radio(|r| {
+            r.set_config(crazyradio::sim_link::SimConfig {
+                packet_loss: loss,
+                ack_loss: loss,
+                ..*r.config()
+            })
+        });
+    }
+    sim.flight.run().await
+}
+
+#[tokio::test(start_paused = true)]
+async fn the_same_lab_flies_the_same_flight() {
+    let a = fly_lab_square(0.0).await;
+    let b = fly_lab_square(0.0).await;
+    assert_eq!(a, b);
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_lossy_radio_still_flies_cleanly() {
+    // 20 % of packets and 20 % of acks lost on every transfer attempt: the dongle's hardware
+    // retries and safelink's resends get nearly everything through.
+    let report = fly_lab_square(0.2).await;
+    for e in &report.events {
+        println!("{e}");
+    }
+    assert_eq!(report.final_state, FlightState::Done);
+    for d in &report.drones {
+        println!(
+            "drone {}: rms {:.1} mm, max {:.1} mm",
+            d.id, d.rms_error_mm, d.max_error_mm
+        );
+        assert!(d.rms_error_mm < 30.0 && d.max_error_mm < 60.0);
+    }
 }
