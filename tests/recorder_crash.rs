@@ -209,3 +209,40 @@ fn truncation_anywhere_yields_exactly_the_complete_chunks() {
         assert!(damage.is_some(), "cut at {cut}: a cut file is damaged");
     }
 }
+
+#[test]
+fn a_killed_flight_replays_as_a_pose_source_at_its_own_timing() {
+    use mocap::replay::{ReplaySource, ReplaySpeed};
+    use mocap::source::{PoseSource, VirtualClock};
+    use std::time::Duration;
+
+    let file = TempFile::new("replay");
+    let mut rec =
+        FlightRecorder::create(&file.0, &RecordingMeta::new("rp", T0), time_bounded()).unwrap();
+    for tick in 0..150 {
+        write_tick(&mut rec, tick);
+    }
+    std::mem::forget(rec);
+
+    let clock = VirtualClock::new(T0);
+    let mut source = ReplaySource::open(&file.0, ReplaySpeed::Original, clock.clone()).unwrap();
+    assert_eq!(source.len(), 100, "the one complete chunk");
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .build()
+        .unwrap();
+    let mut numbers = Vec::new();
+    while let Some(f) = runtime.block_on(source.next_frame()).unwrap() {
+        assert_eq!(
+            f.bodies,
+            frame(u64::try_from(f.frame_number).unwrap()).bodies
+        );
+        numbers.push(f.frame_number);
+    }
+    assert_eq!(numbers, (0..100).collect::<Vec<i32>>());
+    // Original timing: the replay waited for each frame 10 ms after the one before.
+    let sleeps = clock.sleeps();
+    assert_eq!(sleeps.len(), 100);
+    for w in sleeps.windows(2) {
+        assert_eq!(w[1] - w[0], Duration::from_millis(10));
+    }
+}
