@@ -37,33 +37,42 @@ fn frame(tick: u64) -> MocapFrame {
 }
 
 fn tick(c: &mut Criterion) {
+    ticks(c, "", RecorderOptions::default());
+    // The same without compression and with lz4, to tell encoding from compression.
+    let plain = RecorderOptions {
+        compression: None,
+        ..RecorderOptions::default()
+    };
+    ticks(c, ", uncompressed", plain);
+    let lz4 = RecorderOptions {
+        compression: Some(mcap::Compression::Lz4),
+        ..RecorderOptions::default()
+    };
+    ticks(c, ", lz4", lz4);
+}
+
+fn ticks(c: &mut Criterion, variant: &str, options: RecorderOptions) {
     let meta = RecordingMeta::new("bench", 1_765_000_000_000_000_000);
-    let mut rec = FlightRecorder::new(
-        Cursor::new(Vec::with_capacity(64 << 20)),
-        &meta,
-        RecorderOptions::default(),
-    )
-    .unwrap();
+    let mut rec =
+        FlightRecorder::new(Cursor::new(Vec::with_capacity(64 << 20)), &meta, options).unwrap();
     let frames: Vec<MocapFrame> = (0..100).map(frame).collect();
     let mut n: u64 = 0;
-    c.bench_function(
-        "record one 100 Hz tick, 16 drones (16 setpoints + 16-body frame)",
-        |b| {
-            b.iter(|| {
-                // Times move on every tick so the chunk time bound is exercised as in flight.
-                let mut f = frames[(n % 100) as usize].clone();
-                f.received_unix_ns = 1_765_000_000_000_000_000 + n * TICK_NS;
-                let t = f.received_unix_ns;
-                rec.mocap(black_box(&f)).unwrap();
-                for d in 0..DRONES {
-                    let p = f.bodies[d as usize].position;
-                    rec.setpoint(t, d + 1, [p.x, p.y, p.z], [0.3, -0.1, 0.0], 0.5)
-                        .unwrap();
-                }
-                n += 1;
-            })
-        },
-    );
+    let name = format!("record one 100 Hz tick, 16 drones (16 setpoints + 16-body frame){variant}");
+    c.bench_function(&name, |b| {
+        b.iter(|| {
+            // Times move on every tick so the chunk time bound is exercised as in flight.
+            let mut f = frames[(n % 100) as usize].clone();
+            f.received_unix_ns = 1_765_000_000_000_000_000 + n * TICK_NS;
+            let t = f.received_unix_ns;
+            rec.mocap(black_box(&f)).unwrap();
+            for d in 0..DRONES {
+                let p = f.bodies[d as usize].position;
+                rec.setpoint(t, d + 1, [p.x, p.y, p.z], [0.3, -0.1, 0.0], 0.5)
+                    .unwrap();
+            }
+            n += 1;
+        })
+    });
     black_box(rec.stats());
 }
 
