@@ -85,3 +85,36 @@ fn a_bad_lab_config_exits_2_naming_the_field() {
     assert_eq!(code, 2);
     assert!(stderr.contains("/nonexistent/lab.toml"), "{stderr}");
 }
+
+#[test]
+fn speed_paces_the_flight_on_the_wall_clock_and_flies_the_same() {
+    let started = std::time::Instant::now();
+    let out = Command::new(BIN)
+        .arg("fly")
+        .arg(root().join("config/scenarios/lab-square.toml"))
+        .args(["--speed", "50"])
+        .output()
+        .unwrap();
+    let elapsed = started.elapsed().as_secs_f64();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    // A 24 s flight at 50× takes at least 0.48 s of wall time.
+    let ended: f64 = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("ended done at "))
+        .and_then(|s| s.trim_end_matches(" s").parse().ok())
+        .unwrap();
+    assert!(
+        elapsed >= ended / 50.0,
+        "{elapsed} s for {ended} s of flight"
+    );
+    // Paced or not, the simulated flight is the same.
+    let (_, unpaced, _) = fly(&root().join("config/lab.toml"));
+    let errors = |s: &str| -> Vec<String> {
+        s.lines()
+            .filter(|l| l.split_whitespace().count() == 4 && !l.contains("drone"))
+            .map(str::to_owned)
+            .collect()
+    };
+    assert_eq!(errors(&stdout), errors(&unpaced));
+}

@@ -102,8 +102,8 @@ async fn lab_square_is_flown_end_to_end_and_lands() {
     }
 
     // Flown against planned, horizontal, over the whole trajectory. Measured: rms 3–15 mm,
-    // max ≤ 17 mm per drone (drone 2's steady ~15 mm is the estimator's accelerometer bias
-    // against the 1 cm external-pose trust). The bounds are twice the worst rms and over
+    // max ≤ 17 mm per drone (drone 2 carries a steady ~15 mm offset, not investigated;
+    // each drone draws its own sensor bias from its seed). The bounds are twice the worst rms and over
     // three times the worst max: room for a seed or a controller tweak, and still a
     // tenth of the 0.3 m deviation limit, so a broken feed-forward or frame would fail.
     for d in &report.drones {

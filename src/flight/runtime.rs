@@ -1166,8 +1166,11 @@ async fn pace(pace: Pace, tick_hz: f64, started: tokio::time::Instant, t: Durati
             let next = (t + Duration::from_secs_f64(1.0 / tick_hz)).as_secs_f64() / s;
             tokio::time::sleep_until(started + Duration::from_secs_f64(next)).await;
         }
-        _ => tokio::task::yield_now().await,
+        _ => {}
     }
+    // A deadline already past (faster than the timer's 1 ms, or a slow tick) completes
+    // without giving way; the radio workers and the mocap task must run between ticks.
+    tokio::task::yield_now().await;
 }
 
 /// Sends `request` and polls until a downlink `pick` accepts arrives.
