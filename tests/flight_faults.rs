@@ -161,6 +161,27 @@ async fn a_drone_pushed_off_course_is_a_deviation() {
 }
 
 #[tokio::test(start_paused = true)]
+async fn a_drone_pushed_sideways_in_takeoff_is_a_deviation() {
+    let fault = Fault::OffsetPoses {
+        drone: 3,
+        offset: [0.0, 0.5, 0.0],
+    };
+    let out = fly(lab(), &|_, _| {}, &[(Duration::from_millis(1500), fault)]).await;
+    let r = &out.report;
+    let off = faults_of(r, EventKind::Deviation);
+    assert!(!off.is_empty());
+    assert_eq!(off[0].drone, Some(3));
+    assert!(off[0].message.contains("sideways"), "{}", off[0].message);
+    assert!(
+        off[0].t < transition_to(r, "preflight → takeoff") + 3.5,
+        "in takeoff"
+    );
+    assert!(transition_to(r, "takeoff → landing") >= off[0].t);
+    assert_eq!(r.final_state, FlightState::Aborted);
+    all_down(&out);
+}
+
+#[tokio::test(start_paused = true)]
 async fn a_plan_leaving_a_tightened_geofence_is_refused_before_takeoff() {
     // The goals of drones 1 and 4 are at x = 0.5 m: a fence from x = 1 m cuts the plan's end.
     let mut config = lab();

@@ -192,6 +192,8 @@ struct DroneRt {
     last_seen: Option<[f64; 3]>,
     /// When mocap last saw the body (valid), flight time.
     last_seen_at: Option<Duration>,
+    /// Where the high-level commander holds the drone horizontally (takeoff, landing).
+    anchor: Option<[f64; 2]>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -284,6 +286,7 @@ impl Flight {
                 track: Vec::new(),
                 last_seen: None,
                 last_seen_at: None,
+                anchor: None,
             });
         }
         let dongle_names = links
@@ -563,6 +566,27 @@ impl Flight {
                     }
                 }
             }
+            // Under the high-level commander the ground station does not know the vertical
+            // profile the firmware flies, but it goes straight up or down: check the drift.
+            if setpoints.is_none() && airborne {
+                for (i, d) in self.drones.iter().enumerate() {
+                    if let (Some(anchor), Some((pos, _, _))) = (d.anchor, fresh(&poses[i])) {
+                        let off = (pos[0] - anchor[0]).hypot(pos[1] - anchor[1]);
+                        if off > limits.deviation_m {
+                            faults.push((
+                                i,
+                                EventKind::Deviation,
+                                format!(
+                                    "drifted {:.0} mm sideways while going straight up or down (limit {:.0} mm)",
+                                    off * 1e3,
+                                    limits.deviation_m * 1e3
+                                ),
+                                responses.deviation,
+                            ));
+                        }
+                    }
+                }
+            }
             if let Some(sp) = &setpoints {
                 for (i, s) in sp.iter().enumerate() {
                     if !limits.geofence.contains(s.position) {
@@ -710,6 +734,7 @@ impl Flight {
                         phase_since = t;
                         for (i, d) in self.drones.iter_mut().enumerate() {
                             d.last_ack = t;
+                            d.anchor = Some(d.start);
                             unicast[i].push(encode(HighLevel::Takeoff {
                                 group_mask: 0,
                                 height: profile.altitude,
@@ -803,6 +828,7 @@ impl Flight {
                 };
                 self.go(&mut tl, ts, FlightState::Landing, why);
                 for i in 0..self.drones.len() {
+                    self.drones[i].anchor = poses[i].map(|(p, _, _)| [p[0], p[1]]);
                     let z_now = poses[i].map(|(p, _, _)| p[2]).unwrap_or(profile.altitude);
                     // A shorter descent from lower down keeps the landing speed.
                     let duration =
