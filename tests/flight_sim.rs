@@ -35,6 +35,11 @@ async fn lab_square_is_flown_end_to_end_and_lands() {
         report.min_separation_m, report.radios
     );
     assert_eq!(report.final_state, FlightState::Done);
+    use FlightState::*;
+    assert_eq!(
+        report.states,
+        [Planned, Preflight, Takeoff, Formation, Landing, Done]
+    );
 
     // The timeline: the five transitions in order, times increasing, no fault.
     let transitions: Vec<&str> = report

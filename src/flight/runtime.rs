@@ -124,6 +124,8 @@ pub struct RadioReportLine {
 pub struct FlightReport {
     pub scenario: String,
     pub final_state: FlightState,
+    /// Every state the flight went through, in order.
+    pub states: Vec<FlightState>,
     /// Flight time at the end, s.
     pub duration_s: f64,
     pub events: Vec<Event>,
@@ -966,6 +968,7 @@ impl Flight {
         FlightReport {
             scenario: self.plan.scenario.clone(),
             final_state: tl.state(),
+            states: tl.states().to_vec(),
             duration_s: end,
             events: tl.into_events(),
             drones,

@@ -137,6 +137,8 @@ impl std::fmt::Display for Event {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Timeline {
     state: FlightState,
+    /// Every state entered, in order, Planned first.
+    path: Vec<FlightState>,
     events: Vec<Event>,
 }
 
@@ -150,6 +152,7 @@ impl Timeline {
     pub fn new() -> Self {
         Self {
             state: FlightState::Planned,
+            path: vec![FlightState::Planned],
             events: Vec::new(),
         }
     }
@@ -173,6 +176,7 @@ impl Timeline {
             return Err(IllegalTransition { from, to });
         }
         self.state = to;
+        self.path.push(to);
         let message = if why.is_empty() {
             format!("{from} → {to}")
         } else {
@@ -193,38 +197,11 @@ impl Timeline {
         self.events.push(event);
     }
 
-    /// The transitions so far, as states in order (Planned first).
-    pub fn states(&self) -> Vec<FlightState> {
-        let mut out = vec![FlightState::Planned];
-        let mut s = FlightState::Planned;
-        for e in &self.events {
-            if e.kind == EventKind::Transition {
-                // The message starts with "from → to"; replay the states from the legal
-                // successors rather than parse text.
-                if let Some(next) = ALL
-                    .iter()
-                    .copied()
-                    .find(|n| s.can_go_to(*n) && e.message.starts_with(&format!("{s} → {n}")))
-                {
-                    s = next;
-                    out.push(s);
-                }
-            }
-        }
-        out
+    /// The states entered so far, in order (Planned first).
+    pub fn states(&self) -> &[FlightState] {
+        &self.path
     }
 }
-
-const ALL: [FlightState; 8] = [
-    FlightState::Planned,
-    FlightState::Preflight,
-    FlightState::Takeoff,
-    FlightState::Formation,
-    FlightState::Landing,
-    FlightState::Done,
-    FlightState::Aborted,
-    FlightState::EmergencyStopped,
-];
 
 #[cfg(test)]
 mod tests {
