@@ -16,6 +16,7 @@ fn fly(lab: &Path) -> (i32, String, String) {
         .arg(root().join("config/scenarios/lab-square.toml"))
         .arg("--lab")
         .arg(lab)
+        .args(["--speed", "0"])
         .output()
         .unwrap();
     (
@@ -117,4 +118,29 @@ fn speed_paces_the_flight_on_the_wall_clock_and_flies_the_same() {
             .collect()
     };
     assert_eq!(errors(&stdout), errors(&unpaced));
+}
+
+#[test]
+fn json_writes_the_report_with_events_and_tracks() {
+    let path = std::env::temp_dir().join(format!("flight_cli_{}_report.json", std::process::id()));
+    let out = Command::new(BIN)
+        .arg("fly")
+        .arg(root().join("config/scenarios/lab-square.toml"))
+        .args(["--speed", "0", "--json"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    let report: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(report["final_state"], "done");
+    let events = report["events"].as_array().unwrap();
+    assert!(
+        events
+            .iter()
+            .all(|e| e["t"].is_number() && e["kind"].is_string())
+    );
+    assert_eq!(report["drones"].as_array().unwrap().len(), 4);
+    assert!(report["drones"][0]["track"].as_array().unwrap().len() > 1000);
 }

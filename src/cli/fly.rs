@@ -25,8 +25,9 @@ pub struct FlyArgs {
     /// Lab config (drones, radios, limits, responses); the built-in defaults when absent.
     #[arg(long, value_name = "FILE")]
     pub lab: Option<PathBuf>,
-    /// Flight time per wall-clock time: 1 is real time, 0 runs as fast as the machine can.
-    #[arg(long, default_value_t = 0.0, value_name = "N")]
+    /// Flight time per wall-clock time: 1 (the default) is real time, as a flight with
+    /// hardware runs; N runs N times faster; 0 as fast as the machine can.
+    #[arg(long, default_value_t = 1.0, value_name = "N")]
     pub speed: f64,
     /// Write the flight report (events, per-drone tracks) as JSON to this file.
     #[arg(long, value_name = "FILE")]
