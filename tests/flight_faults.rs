@@ -141,6 +141,44 @@ async fn link_loss_of_one_drone_lands_the_rest() {
 }
 
 #[tokio::test(start_paused = true)]
+async fn a_lost_drone_does_not_starve_its_radio_mates() {
+    // 1 ms a transfer: a tick costs drone 4 two transfers, but every transfer to the silent
+    // drone 3 is a retry ladder of ~30 (resends, then ten handshake tries), more than a
+    // tick's 10 ms. Tried only every tenth tick, it leaves radio 1 room for drone 4.
+    let sim = SimulatedFlight::new(lab_square(), lab(), &|_, _| {}, Pace::Speed(1.0)).unwrap();
+    for link in &sim.links {
+        link.with_radio(|r| {
+            r.set_config(SimConfig {
+                latency: Duration::from_millis(1),
+                ..*r.config()
+            })
+        });
+    }
+    sim.faults.schedule(FAULT_AT, Fault::CutLink(3));
+    let drones = sim.drones.clone();
+    let report = sim.flight.run().await;
+    for e in &report.events {
+        println!("{e}");
+    }
+    println!("{:?}", report.radios);
+    let lost = faults_of(&report, EventKind::LinkLoss);
+    assert_eq!(lost.len(), 1, "{lost:?}");
+    assert_eq!(lost[0].drone, Some(3));
+    assert_eq!(report.final_state, FlightState::Aborted);
+    // Drone 4 kept its link (no loss of its own) and landed under command.
+    let drone4 = &drones.iter().find(|(id, _)| *id == 4).unwrap().1;
+    assert!(drone4.true_pose().position.z < 0.05);
+    assert!(
+        faults_of(&report, EventKind::LinkLoss)
+            .iter()
+            .all(|e| e.drone == Some(3))
+    );
+    // Measured: 1 tick dropped on radio 1 (in the 250 ms before the loss is declared);
+    // trying the lost drone every tick instead drops 48.
+    assert!(report.radios[1].ticks_dropped <= 5, "{:?}", report.radios);
+}
+
+#[tokio::test(start_paused = true)]
 async fn a_drone_pushed_off_course_is_a_deviation() {
     // Drone 1 hears its poses 0.5 m off in x: its estimate jumps and it flies 0.5 m off its
     // plan to match, which the mocap sees.

@@ -174,6 +174,8 @@ type Sighting = Option<([f64; 3], Quaternion, Duration)>;
 
 /// The block id the runtime logs `pm.vbat` in.
 const VBAT_BLOCK: u8 = 1;
+/// A drone lost on the radio is tried once every this many ticks.
+const LOST_LINK_EVERY: u64 = 10;
 /// Null packets sent to fetch one reply before giving up on it.
 const POLLS: usize = 32;
 
@@ -196,6 +198,8 @@ struct DroneRt {
     last_seen_at: Option<Duration>,
     /// Where the high-level commander holds the drone horizontally (takeoff, landing).
     anchor: Option<[f64; 2]>,
+    /// Declared lost on the radio and not heard since.
+    link_lost: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -289,6 +293,7 @@ impl Flight {
                 last_seen: None,
                 last_seen_at: None,
                 anchor: None,
+                link_lost: false,
             });
         }
         let dongle_names = links
@@ -626,6 +631,9 @@ impl Flight {
                     continue;
                 }
                 d.fired.push(kind);
+                if kind == EventKind::LinkLoss {
+                    d.link_lost = true;
+                }
                 tl.record(Event {
                     t: ts,
                     drone: Some(d.id),
@@ -901,6 +909,12 @@ impl Flight {
             self.pose_broadcasts(&poses, &fresh, &mut batches);
             for (i, packets) in unicast.into_iter().enumerate() {
                 let d = &self.drones[i];
+                // Every transfer to a silent drone runs the whole retry ladder (ARC, resends,
+                // the safelink handshake), airtime its radio-mates need for their setpoints:
+                // a lost drone is only tried every tenth tick, to notice it coming back.
+                if d.link_lost && tick % LOST_LINK_EVERY != 0 {
+                    continue;
+                }
                 for p in packets {
                     batches[d.dongle].unicast.push((i, d.target, p));
                 }
@@ -1005,6 +1019,7 @@ impl Flight {
         };
         if report.acked {
             d.last_ack = t;
+            d.link_lost = false;
         }
         if let Some(packet) = report.downlink
             && let Ok(Downlink::Log(LogReply::Data(data))) = Downlink::decode(&packet)
