@@ -912,7 +912,7 @@ impl Flight {
                 // Every transfer to a silent drone runs the whole retry ladder (ARC, resends,
                 // the safelink handshake), airtime its radio-mates need for their setpoints:
                 // a lost drone is only tried every tenth tick, to notice it coming back.
-                if d.link_lost && tick % LOST_LINK_EVERY != 0 {
+                if d.link_lost && !tick.is_multiple_of(LOST_LINK_EVERY) {
                     continue;
                 }
                 for p in packets {
