@@ -11,7 +11,7 @@ use optimize_support::{CheckInput, check, check_metrics, pair_stats, pos_error_s
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const SHIPPED: &[&str] = &["narrow-aisle", "circumvent", "lab-square"];
+const SHIPPED: &[&str] = &["narrow-aisle", "circumvent", "lab-square", "swarm16"];
 
 fn scenario_text(name: &str) -> String {
     std::fs::read_to_string(format!(
@@ -133,7 +133,14 @@ fn a_formation_tighter_than_r_safe_is_a_clear_error() {
 fn tiny_acceleration_bound_is_met_by_a_longer_horizon() {
     let text = scenario_text("lab-square").replace("a_max = 2.0", "a_max = 0.02");
     let (input, _) = plan_and_check(&text, "lab-square (a_max = 0.02)");
-    assert!(input.center.len() > 300);
+    let normal = Scenario::from_toml_str(&scenario_text("lab-square"), "lab-square").unwrap();
+    let normal = plan::search(&normal).unwrap().aligned.center.len();
+    // sqrt(2.0 / 0.02) = 10 times the rest-to-rest time; at least a third of that.
+    assert!(
+        input.center.len() > 3 * normal,
+        "{} points against {normal} at a_max = 2",
+        input.center.len()
+    );
 }
 
 /// The paper's Table 2 bounds on `circumvent` (every pair: mean position error ≤ 0.15 m,

@@ -425,7 +425,13 @@ pub struct FormationRef {
     /// F_i − F_c per drone, at heading `start_heading`.
     pub offsets: Vec<Vec2>,
     pub start_heading: f64,
+    /// R_safe, m: the closest two UAVs of a compressed formation may come.
+    pub r_safe: f64,
 }
+
+/// Extra clearance, beyond the corridors' safe distance, that a compressed formation keeps
+/// from obstacles, m: room for the corridor and the optimizer to move in.
+const SQUEEZE_CLEARANCE: f64 = 0.2;
 
 impl FormationRef {
     pub fn of(scenario: &Scenario) -> Self {
@@ -434,7 +440,126 @@ impl FormationRef {
         FormationRef {
             offsets: shape.iter().map(|f| f - f_c).collect(),
             start_heading: scenario.formation.start_heading,
+            r_safe: scenario.planner.r_safe,
         }
+    }
+
+    /// Where each UAV would stand at each index if the formation, rather than keep its
+    /// shape, squeezed sideways through whatever obstacles it meets: `[i][k]`, `None` where
+    /// UAV i's row finds no room.
+    ///
+    /// In the formation's own frame (x along the center's heading, y to its left) a UAV has
+    /// a station f (how far ahead of the center) and a lateral offset l. UAVs whose stations
+    /// lie within 2·R_safe form a row. At each index every row looks along its lateral line
+    /// for the stretches clear of obstacles (by the safe distance plus
+    /// [`SQUEEZE_CLEARANCE`]); a row that fits in one stretch keeps its shape; otherwise its
+    /// UAVs are dealt, in lateral order, into the stretches — shifted, or squeezed no closer
+    /// than R_safe plus a margin — moving them as little as possible. Rows at least 2·R_safe
+    /// apart cannot collide, and within a row the lateral order never changes, so the
+    /// squeezed references never cross each other: the separation linearization then has a
+    /// consistent side. The sideways displacement is ramped in and out over `ramp` metres
+    /// of the center's travel.
+    fn squeezed(
+        &self,
+        map: &GridMap,
+        center: &[CenterPose],
+        arc: &[f64],
+        ramp: f64,
+    ) -> Vec<Vec<Option<Vec2>>> {
+        let n = self.offsets.len();
+        let body: Vec<Vec2> = self
+            .offsets
+            .iter()
+            .map(|o| rotation(-self.start_heading) * o)
+            .collect();
+        let radius = self.offsets.iter().map(|o| o.norm()).fold(0.0, f64::max);
+        // Rows: stations chained within 2·R_safe, each sorted by lateral offset.
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| body[a].x.total_cmp(&body[b].x));
+        let mut rows: Vec<Vec<usize>> = Vec::new();
+        for &i in &order {
+            match rows.last_mut() {
+                Some(row) if body[i].x - body[row[row.len() - 1]].x < 2.0 * self.r_safe => {
+                    row.push(i)
+                }
+                _ => rows.push(vec![i]),
+            }
+        }
+        for row in &mut rows {
+            row.sort_by(|&a, &b| body[a].y.total_cmp(&body[b].y));
+        }
+        let inflate = map.safe_distance + SQUEEZE_CLEARANCE;
+        let spacing = self.r_safe + SQUEEZE_CLEARANCE;
+        let window = radius + 2.0 * map.resolution;
+        let bounds = map.bounds();
+        // Lateral displacement per UAV and index; NaN where the row finds no room.
+        let mut shift = vec![vec![0.0f64; center.len()]; n];
+        for (k, c) in center.iter().enumerate() {
+            let (sin, cos) = c.heading.sin_cos();
+            let (along, side) = (Vec2::new(cos, sin), Vec2::new(-sin, cos));
+            for row in &rows {
+                let station = row.iter().map(|&i| body[i].x).sum::<f64>() / row.len() as f64;
+                let lat: Vec<f64> = row.iter().map(|&i| body[i].y).collect();
+                let origin = c.position() + along * station;
+                let free = free_stretches(
+                    map,
+                    &bounds,
+                    origin,
+                    side,
+                    (lat[0] - window, lat[lat.len() - 1] + window),
+                    inflate,
+                );
+                let placed = deal_into(&lat, &free, spacing);
+                for (slot, &i) in row.iter().enumerate() {
+                    shift[i][k] = placed.as_ref().map_or(f64::NAN, |p| p[slot] - lat[slot]);
+                }
+            }
+        }
+        (0..n)
+            .map(|i| {
+                let e = &shift[i];
+                center
+                    .iter()
+                    .enumerate()
+                    .map(|(k, c)| {
+                        if e[k].is_nan() {
+                            return None;
+                        }
+                        // Envelopes of the pushes either way, each fading linearly with the
+                        // distance travelled from where it is needed.
+                        let (mut up, mut down) = (0.0f64, 0.0f64);
+                        let mut visit = |j: usize| {
+                            let w = 1.0 - (arc[k] - arc[j]).abs() / ramp;
+                            if w <= 0.0 {
+                                return false;
+                            }
+                            if e[j].is_finite() {
+                                up = up.max(e[j] * w);
+                                down = down.min(e[j] * w);
+                            }
+                            true
+                        };
+                        for j in (0..=k).rev() {
+                            if !visit(j) {
+                                break;
+                            }
+                        }
+                        for j in k + 1..center.len() {
+                            if !visit(j) {
+                                break;
+                            }
+                        }
+                        let (sin, cos) = c.heading.sin_cos();
+                        let b = body[i];
+                        Some(
+                            c.position()
+                                + Vec2::new(cos, sin) * b.x
+                                + Vec2::new(-sin, cos) * (b.y + up + down),
+                        )
+                    })
+                    .collect()
+            })
+            .collect()
     }
 
     /// UAV i's reference point at pose `c`.
@@ -475,6 +600,7 @@ impl FormationRef {
         }
         let d = map.safe_distance;
         let clear = |a: Vec2, b: Vec2| map.segment_clear(a, b, d);
+        let squeezed = self.squeezed(map, center, &arc, ramp);
         for (i, path) in paths.iter_mut().enumerate() {
             let n = path.len().min(center.len());
             if i >= self.offsets.len() || n < 3 {
@@ -487,7 +613,8 @@ impl FormationRef {
             let mut held = vec![true; n];
             let mut segs: Vec<usize> = (0..orig.len()).collect();
             for k in 1..n - 1 {
-                let r = self.point(&center[k], i);
+                let target = squeezed[i][k];
+                let r = target.unwrap_or_else(|| self.point(&center[k], i));
                 let (mut best_seg, mut q, mut best) = (seg, at, (at - r).norm());
                 let window =
                     PACE * (center[k].position() - center[k - 1].position()).norm() + floor;
@@ -526,7 +653,7 @@ impl FormationRef {
                 }
                 (seg, at) = (best_seg, q);
                 refs[k] = r;
-                held[k] = map.rect_clear(&Rect::new(r, r), d) && clear(q, r);
+                held[k] = target.is_some() && map.point_clear(r, d);
                 qs[k] = q;
                 segs[k] = best_seg;
             }
@@ -579,6 +706,142 @@ impl FormationRef {
             }
         }
     }
+}
+
+/// The stretches `[a, b]` of the line `origin + u·dir`, u in `range`, that lie on the map
+/// and at least `d` from every obstacle (rectangles are taken as their box grown by `d`, a
+/// little more than needed), in order.
+fn free_stretches(
+    map: &GridMap,
+    bounds: &Rect,
+    origin: Vec2,
+    dir: Vec2,
+    range: (f64, f64),
+    d: f64,
+) -> Vec<(f64, f64)> {
+    // Where the line is inside a box: the slab method.
+    let inside = |bx: &Rect| -> Option<(f64, f64)> {
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for a in 0..2 {
+            if dir[a].abs() < 1e-12 {
+                if origin[a] < bx.min[a] || origin[a] > bx.max[a] {
+                    return None;
+                }
+            } else {
+                let (t0, t1) = (
+                    (bx.min[a] - origin[a]) / dir[a],
+                    (bx.max[a] - origin[a]) / dir[a],
+                );
+                lo = lo.max(t0.min(t1));
+                hi = hi.min(t0.max(t1));
+            }
+        }
+        (lo <= hi).then_some((lo, hi))
+    };
+    let Some((on_lo, on_hi)) = inside(bounds) else {
+        return Vec::new();
+    };
+    let (lo, hi) = (range.0.max(on_lo), range.1.min(on_hi));
+    if lo > hi {
+        return Vec::new();
+    }
+    let mut blocked: Vec<(f64, f64)> = Vec::new();
+    for o in map.obstacles() {
+        match *o {
+            crate::planner::map::Obstacle::Circle { center, radius } => {
+                let w = center - origin;
+                let (u, off) = (w.dot(&dir), w.perp(&dir));
+                let r = radius + d;
+                if off.abs() < r {
+                    let h = (r * r - off * off).sqrt();
+                    blocked.push((u - h, u + h));
+                }
+            }
+            crate::planner::map::Obstacle::Rect(r) => {
+                let grown = Rect::new(r.min - Vec2::new(d, d), r.max + Vec2::new(d, d));
+                if let Some(b) = inside(&grown) {
+                    blocked.push(b);
+                }
+            }
+        }
+    }
+    blocked.retain(|&(a, b)| b > lo && a < hi);
+    blocked.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut free = Vec::new();
+    let mut at = lo;
+    for (a, b) in blocked {
+        if a > at {
+            free.push((at, a));
+        }
+        at = at.max(b);
+    }
+    if at < hi {
+        free.push((at, hi));
+    }
+    free
+}
+
+/// Places a row's UAVs (lateral offsets `lat`, ascending) into the free stretches, in
+/// order: each stretch takes a consecutive run, shifted as little as needed to fit or, if
+/// the run is wider than the stretch, squeezed to its width as long as neighbours stay
+/// `spacing` apart. Of all such deals, the one that moves the UAVs least in total; `None`
+/// if there is none. A row that fits in a stretch unmoved stays unmoved.
+fn deal_into(lat: &[f64], free: &[(f64, f64)], spacing: f64) -> Option<Vec<f64>> {
+    let m = lat.len();
+    if free.iter().any(|&(a, b)| a <= lat[0] && lat[m - 1] <= b) {
+        return Some(lat.to_vec());
+    }
+    // Positions of the run lat[s..t] in stretch (a, b), if it can go there.
+    let place = |s: usize, t: usize, (a, b): (f64, f64)| -> Option<Vec<f64>> {
+        let run = &lat[s..t];
+        let span = run[run.len() - 1] - run[0];
+        let width = b - a;
+        if width >= span {
+            let delta = if run[0] < a {
+                a - run[0]
+            } else if run[run.len() - 1] > b {
+                b - run[run.len() - 1]
+            } else {
+                0.0
+            };
+            return Some(run.iter().map(|l| l + delta).collect());
+        }
+        let scale = width / span;
+        let tight = run
+            .windows(2)
+            .map(|w| (w[1] - w[0]) * scale)
+            .fold(f64::INFINITY, f64::min);
+        (tight >= spacing).then(|| run.iter().map(|l| a + (l - run[0]) * scale).collect())
+    };
+    let cost = |pos: &[f64], s: usize| -> f64 {
+        pos.iter().zip(&lat[s..]).map(|(p, l)| (p - l).abs()).sum()
+    };
+    // best[q][t]: the cheapest deal of lat[..t] into the first q stretches.
+    let p = free.len();
+    let mut best: Vec<Vec<Option<(f64, Vec<f64>)>>> = vec![vec![None; m + 1]; p + 1];
+    best[0][0] = Some((0.0, Vec::new()));
+    for q in 0..p {
+        for s in 0..=m {
+            let Some((c0, pos0)) = best[q][s].clone() else {
+                continue;
+            };
+            for t in s..=m {
+                let placed = if t == s {
+                    Some(Vec::new())
+                } else {
+                    place(s, t, free[q])
+                };
+                let Some(run) = placed else { continue };
+                let c = c0 + cost(&run, s);
+                if best[q + 1][t].as_ref().is_none_or(|(b, _)| c < *b) {
+                    let mut pos = pos0.clone();
+                    pos.extend(run);
+                    best[q + 1][t] = Some((c, pos));
+                }
+            }
+        }
+    }
+    best[p][m].take().map(|(_, pos)| pos)
 }
 
 /// Inserts the midpoint of each listed segment (k between points k and k + 1; sorted).
