@@ -571,12 +571,14 @@ impl FormationRef {
     /// formation's reference. Swarm-A* paths advance cell by cell at their own pace, so index
     /// k of a UAV may lie metres from where the center is at k (outer UAVs lag in turns) and
     /// its corridor then pins it there; and with a strong cohesion weight paths may coincide,
-    /// leaving no side for the separation linearization. So point k becomes the reference
-    /// q_c^k + R_k(F_i − F_c) where that is clear and reachable in a straight line from the
-    /// searched path; elsewhere (a passage narrower than the shape, where the formation
-    /// compresses) the point of the searched path nearest the reference, found moving only
-    /// forward along it, with a ramp between the two. Every straight segment of the result
-    /// stays clear, which the gap splitting in [`densify`] relies on.
+    /// leaving no side for the separation linearization; where trees stand inside the
+    /// formation's footprint, the searched paths of neighbours cross each other. So point k
+    /// becomes the formation's reference squeezed sideways past the obstacles
+    /// ([`FormationRef::squeezed`]: the shape q_c^k + R_k(F_i − F_c) where it is clear,
+    /// shifted or compressed row by row, never reordered, where it is not); where a row
+    /// finds no room, the point of the searched path nearest the plain reference, found
+    /// moving only forward along it, with a ramp between the two. Every straight segment of
+    /// the result stays clear, which the gap splitting in [`densify`] relies on.
     fn pull(&self, map: &GridMap, center: &[CenterPose], paths: &mut [Vec<Vec2>]) {
         // How far along its searched path a UAV may advance in one index, as a multiple of
         // the center's step there, plus a floor of a tenth of a cell: enough to catch up
@@ -816,32 +818,30 @@ fn deal_into(lat: &[f64], free: &[(f64, f64)], spacing: f64) -> Option<Vec<f64>>
     let cost = |pos: &[f64], s: usize| -> f64 {
         pos.iter().zip(&lat[s..]).map(|(p, l)| (p - l).abs()).sum()
     };
-    // best[q][t]: the cheapest deal of lat[..t] into the first q stretches.
-    let p = free.len();
-    let mut best: Vec<Vec<Option<(f64, Vec<f64>)>>> = vec![vec![None; m + 1]; p + 1];
-    best[0][0] = Some((0.0, Vec::new()));
-    for q in 0..p {
-        for s in 0..=m {
-            let Some((c0, pos0)) = best[q][s].clone() else {
-                continue;
-            };
-            for t in s..=m {
-                let placed = if t == s {
-                    Some(Vec::new())
-                } else {
-                    place(s, t, free[q])
+    // A partial deal: its total displacement and the positions so far.
+    type Deal = Option<(f64, Vec<f64>)>;
+    // best[t]: the cheapest deal of lat[..t] into the stretches seen so far.
+    let mut best: Vec<Deal> = vec![None; m + 1];
+    best[0] = Some((0.0, Vec::new()));
+    for &stretch in free {
+        let mut next = best.clone();
+        for (s, deal) in best.iter().enumerate() {
+            let Some((c0, pos0)) = deal else { continue };
+            for (t, slot) in next.iter_mut().enumerate().skip(s + 1) {
+                let Some(run) = place(s, t, stretch) else {
+                    continue;
                 };
-                let Some(run) = placed else { continue };
                 let c = c0 + cost(&run, s);
-                if best[q + 1][t].as_ref().is_none_or(|(b, _)| c < *b) {
+                if slot.as_ref().is_none_or(|(b, _)| c < *b) {
                     let mut pos = pos0.clone();
                     pos.extend(run);
-                    best[q + 1][t] = Some((c, pos));
+                    *slot = Some((c, pos));
                 }
             }
         }
+        best = next;
     }
-    best[p][m].take().map(|(_, pos)| pos)
+    best[m].take().map(|(_, pos)| pos)
 }
 
 /// Inserts the midpoint of each listed segment (k between points k and k + 1; sorted).
