@@ -11,7 +11,7 @@ use optimize_support::{CheckInput, check, check_metrics, pair_stats, pos_error_s
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const SHIPPED: &[&str] = &["narrow-aisle", "circumvent", "lab-square"];
+const SHIPPED: &[&str] = &["narrow-aisle", "circumvent", "lab-square", "swarm16"];
 
 fn scenario_text(name: &str) -> String {
     std::fs::read_to_string(format!(
