@@ -2,9 +2,12 @@
 //! and swarm16, and of the optimizer alone against the horizon L for four UAVs.
 //!
 //! `cargo bench --bench plan -- --warm-up-time 1 --measurement-time 3`
+//!
+//! The whole plan is timed twice: by the wall clock and by this thread's CPU time.
 
 use std::hint::black_box;
 
+use cpu_time::ThreadTime;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use formation_gs::planner::geometry::{CenterPose, Rect, Vec2, rotation};
 use formation_gs::planner::optimize::{DroneProblem, FormationProblem, OptimizeSettings, optimize};
@@ -35,6 +38,31 @@ fn whole_plan(c: &mut Criterion) {
             });
         }
         Err(e) => eprintln!("plan/swarm16: not benchmarked, planning fails: {e}"),
+    }
+    group.finish();
+}
+
+/// The same plans timed by this thread's CPU time: the planner runs on one thread, so on a
+/// machine shared with busy neighbours this is its cost, where the wall clock also counts
+/// the time it waited for a core.
+fn whole_plan_cpu(c: &mut Criterion) {
+    let mut group = c.benchmark_group("plan_thread_cpu");
+    group.sample_size(10);
+    for name in ["narrow-aisle", "circumvent", "lab-square", "swarm16"] {
+        let sc = scenario(name);
+        if let Err(e) = plan::plan(&sc) {
+            eprintln!("plan_thread_cpu/{name}: not benchmarked, planning fails: {e}");
+            continue;
+        }
+        group.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                let start = ThreadTime::now();
+                for _ in 0..iters {
+                    black_box(plan::plan(black_box(&sc)).unwrap());
+                }
+                start.elapsed()
+            })
+        });
     }
     group.finish();
 }
@@ -106,5 +134,5 @@ fn horizon_scaling(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, whole_plan, horizon_scaling);
+criterion_group!(benches, whole_plan, whole_plan_cpu, horizon_scaling);
 criterion_main!(benches);
