@@ -1,8 +1,9 @@
-//! `formation-gs fly SCENARIO [--lab config/lab.toml] [--speed N] [--json FILE]`: plan a
+//! `formation-gs fly SCENARIO [--lab config/lab.toml] [--speed N] [--json FILE] [--record FILE.mcap]`: plan a
 //! scenario and fly it on the simulated lab (simulated Crazyflies behind the simulated radio,
 //! simulated mocap) through the flight runtime, exactly as it would fly real drones; print
 //! the state transitions and events with their flight times, and per drone the flown
-//! horizontal position error against the plan.
+//! horizontal position error against the plan. `--record` writes the flight's MCAP recording
+//! (plan, mocap frames, setpoints, link statistics, events) as it flies.
 //!
 //! Exit status: 0 when the flight ended with every drone landed (done), 1 when it was
 //! aborted or emergency-stopped (the events say why), 2 on bad input.
@@ -13,8 +14,9 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 
-use crate::flight::{FlightState, LabConfig, Pace, SimulatedFlight};
+use crate::flight::{FlightState, LabConfig, Pace, SimulatedFlight, record};
 use crate::planner::plan;
+use crate::recorder::{FlightRecorder, RecorderOptions, RecordingMeta};
 use crate::scenario::Scenario;
 
 /// Arguments of `fly`.
@@ -32,6 +34,9 @@ pub struct FlyArgs {
     /// Write the flight report (events, per-drone tracks) as JSON to this file.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Record the flight to this MCAP file as it happens (opens in Foxglove).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 pub fn run(args: FlyArgs) -> anyhow::Result<ExitCode> {
@@ -52,7 +57,20 @@ pub fn run(args: FlyArgs) -> anyhow::Result<ExitCode> {
     } else {
         Pace::Unpaced
     };
-    let sim = SimulatedFlight::new(plan, config, &|_, _| {}, pace)?;
+    let scenario_name = plan.scenario.clone();
+    let mut sim = SimulatedFlight::new(plan, config, &|_, _| {}, pace)?;
+    let recorder = match &args.record {
+        Some(path) => {
+            let meta = RecordingMeta::new(scenario_name, sim.clock.unix_epoch_ns())
+                .with("mode", "simulated lab")
+                .with("speed", args.speed.to_string());
+            let recorder = FlightRecorder::create(path, &meta, RecorderOptions::default())?;
+            let (sink, thread) = record::spawn(recorder, record::DEFAULT_CAPACITY);
+            sim.flight.record_to(sink);
+            Some((path, thread))
+        }
+        None => None,
+    };
     // One thread: unpaced, the tick yields and the radio workers and mocap task run before
     // it comes round again, as on the simulated clock in the tests; paced, one core is
     // plenty for a 100 Hz tick.
@@ -99,6 +117,20 @@ pub fn run(args: FlyArgs) -> anyhow::Result<ExitCode> {
         "ended {} at {:.2} s",
         report.final_state, report.duration_s
     );
+    if let Some((path, thread)) = recorder {
+        let (_, summary) = thread
+            .finish()
+            .with_context(|| format!("recording to {}", path.display()))?;
+        let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        let _ = writeln!(
+            out,
+            "recorded {}: {} messages, {} bytes, {} records dropped (recorder behind)",
+            path.display(),
+            summary.stats.messages,
+            bytes,
+            summary.dropped
+        );
+    }
     print!("{out}");
     if let Some(path) = &args.json {
         let json = serde_json::to_string_pretty(&report).context("serializing the report")?;

@@ -27,6 +27,11 @@ impl FlightClock {
         })
     }
 
+    /// Wall time of flight time zero, Unix ns.
+    pub fn unix_epoch_ns(&self) -> u64 {
+        self.unix_epoch_ns
+    }
+
     /// Moves the clock to `t` (never backwards).
     pub fn set(&self, t: Duration) {
         self.now.send_if_modified(|now| {

@@ -14,12 +14,15 @@
 //! - [`runtime`]: the [`Flight`] itself: mocap task, the fixed-rate tick (plan sampling,
 //!   full-state setpoints, packed pose broadcasts), preflight, the safety detectors and
 //!   responses, and the [`FlightReport`].
+//! - [`record`]: the live recording: the tick hands plain records to a [`RecordSink`] and a
+//!   recorder thread writes the MCAP file.
 //! - [`sim_lab`]: the simulated lab ([`SimLab`]): simulated Crazyflies on simulated radios
 //!   and a simulated mocap, with injectable faults.
 
 pub mod clock;
 pub mod config;
 pub mod radio;
+pub mod record;
 pub mod runtime;
 pub mod sim_lab;
 pub mod state;
@@ -27,6 +30,7 @@ pub mod state;
 pub use clock::FlightClock;
 pub use config::{LabConfig, Response};
 pub use radio::EmergencyStop;
+pub use record::{RecordSink, RecorderThread, RecordingSummary};
 pub use runtime::{Flight, FlightError, FlightHandle, FlightReport, FlightSetup, Pace, Plant};
 pub use sim_lab::{Fault, SimFaults, SimLab, SimLabParts, SimulatedFlight};
 pub use state::{Event, EventKind, FlightState, Timeline};

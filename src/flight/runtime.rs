@@ -12,6 +12,10 @@
 //!    streaming setpoint, a high-level command, or a null packet that polls for downlink;
 //! 5. each dongle's packets go to its worker without waiting.
 //!
+//! With a recording ([`FlightSetup::recording`]) the tick also hands the plan (at the start),
+//! the mocap frames taken in, the setpoints its workers accepted, each drone's link statistics
+//! once a second and every new timeline event to the [`RecordSink`]; it never writes itself.
+//!
 //! Setpoints are full-state (generic commander type 6): position, velocity and acceleration
 //! of the plan's smooth reference at t, and the yaw. That is what a Crazyflie trajectory
 //! follower streams (Crazyswarm's `cmdFullState`): with the velocity and acceleration as
@@ -33,7 +37,7 @@ use crazyradio::crtp::{
 };
 use crazyradio::link::{BroadcastGroup, Link, RadioTarget, Target};
 use crazyradio::uri::Dongle;
-use mocap::frame::{BodyRef, PoseTable};
+use mocap::frame::{BodyRef, MocapFrame, PoseTable};
 use mocap::source::{Clock, PoseSource};
 use serde::Serialize;
 use tokio::sync::{mpsc, watch};
@@ -44,6 +48,7 @@ use crate::sim::reference::{FlightProfile, Reference};
 use super::clock::FlightClock;
 use super::config::{LabConfig, Response};
 use super::radio::{EmergencyStop, RadioBatch, RadioReport, RadioWorker};
+use super::record::RecordSink;
 use super::state::{Event, EventKind, FlightState, IllegalTransition, Timeline};
 
 /// Under simulation, what the tick advances: the simulated drones and mocap.
@@ -85,6 +90,8 @@ pub struct FlightSetup {
     /// The simulated lab, when there is no hardware.
     pub plant: Option<Box<dyn Plant>>,
     pub pace: Pace,
+    /// Where the flight is recorded as it happens ([`super::record::spawn`]), if anywhere.
+    pub recording: Option<RecordSink>,
 }
 
 /// One tick's flown and planned position of one drone, during the planned trajectory.
@@ -224,6 +231,7 @@ pub struct Flight {
     clock: Arc<FlightClock>,
     plant: Option<Box<dyn Plant>>,
     pace: Pace,
+    recording: Option<RecordSink>,
     drones: Vec<DroneRt>,
     stop: EmergencyStop,
     state_tx: watch::Sender<FlightState>,
@@ -241,6 +249,7 @@ impl Flight {
             clock,
             plant,
             pace,
+            recording,
         } = setup;
         config
             .validate()
@@ -315,11 +324,17 @@ impl Flight {
             clock,
             plant,
             pace,
+            recording,
             drones,
             stop,
             state_tx,
             backlog: Arc::new(Mutex::new(Vec::new())),
         })
+    }
+
+    /// Records the flight to `sink` (replacing any sink of the setup).
+    pub fn record_to(&mut self, sink: RecordSink) {
+        self.recording = Some(sink);
     }
 
     pub fn handle(&self) -> FlightHandle {
@@ -334,9 +349,22 @@ impl Flight {
     /// Flies the plan to its end (done, aborted or emergency-stopped).
     pub async fn run(mut self) -> FlightReport {
         let table = Arc::new(Mutex::new(PoseTable::new()));
+        let recording = self.recording.take();
+        let epoch_ns = self.clock.unix_epoch_ns();
+        let unix_ns =
+            |t: Duration| epoch_ns.saturating_add(u64::try_from(t.as_nanos()).unwrap_or(u64::MAX));
+        // Frames the mocap task took in, waiting for the tick to hand them to the recorder:
+        // only the flight holds the sink, so the recording ends when the flight does.
+        let frames: Option<Arc<Mutex<Vec<MocapFrame>>>> =
+            recording.as_ref().map(|_| Arc::default());
+        let mut events_recorded = 0;
+        if let Some(rec) = &recording {
+            rec.plan(epoch_ns, &self.plan, self.config.profile.altitude);
+        }
         if let Some(mut source) = self.source.take() {
             let table = table.clone();
             let clock = self.clock.clone();
+            let frames = frames.clone();
             tokio::spawn(async move {
                 while let Ok(Some(frame)) = source.next_frame().await {
                     let now = clock.now();
@@ -344,6 +372,12 @@ impl Flight {
                         .lock()
                         .unwrap_or_else(PoisonError::into_inner)
                         .update(&frame, now);
+                    if let Some(frames) = &frames {
+                        frames
+                            .lock()
+                            .unwrap_or_else(PoisonError::into_inner)
+                            .push(frame);
+                    }
                 }
                 tracing::warn!("mocap source ended: poses will age into tracking loss");
             });
@@ -381,6 +415,7 @@ impl Flight {
         let mut stopped_at: Option<Duration> = None;
         let mut settle_until: Option<Duration> = None;
         let mut tick: u64 = 0;
+        let stats_every = (self.config.rates.tick_hz.round() as u64).max(1);
 
         self.go(
             &mut tl,
@@ -421,6 +456,17 @@ impl Flight {
         while phase != Phase::Ended {
             let t = dt * u32::try_from(tick).unwrap_or(u32::MAX);
             let ts = t.as_secs_f64();
+            if let Some(rec) = &recording {
+                record_events(rec, epoch_ns, &tl, &mut events_recorded);
+                // About once a second, every drone's link statistics.
+                if tick.is_multiple_of(stats_every) {
+                    for d in &self.drones {
+                        if let Some(stats) = self.links[d.dongle].stats(&d.target.radio) {
+                            rec.link_stats(unix_ns(t), d.id, stats);
+                        }
+                    }
+                }
+            }
             tick += 1;
             self.clock.set(t);
             if let Some(plant) = self.plant.as_mut() {
@@ -445,6 +491,9 @@ impl Flight {
                     })
                     .collect()
             };
+            if let (Some(rec), Some(frames)) = (&recording, &frames) {
+                record_frames(rec, frames);
+            }
             for (d, p) in self.drones.iter_mut().zip(&poses) {
                 if let Some((pos, _, seen)) = p {
                     d.last_seen = Some(*pos);
@@ -862,6 +911,7 @@ impl Flight {
             }
 
             // Setpoints (while the plan is flown) and tracks.
+            let mut to_record: Vec<(usize, FullState)> = Vec::new();
             if phase == Phase::Formation
                 && let Some(sp) = &setpoints
             {
@@ -869,6 +919,9 @@ impl Flight {
                 for (i, s) in sp.iter().enumerate() {
                     if limits.geofence.contains(s.position) {
                         unicast[i].push(encode(Uplink::Setpoint(Setpoint::FullState(*s))));
+                        if recording.is_some() {
+                            to_record.push((i, *s));
+                        }
                     }
                 }
                 if hold.is_none() {
@@ -919,8 +972,20 @@ impl Flight {
                     batches[d.dongle].unicast.push((i, d.target, p));
                 }
             }
+            let mut offered = vec![
+                true;
+                if recording.is_some() {
+                    workers.len()
+                } else {
+                    0
+                }
+            ];
             for (w, batch) in batches.into_iter().enumerate() {
-                if !workers[w].offer(batch) && !queue_noted[w] {
+                let accepted = workers[w].offer(batch);
+                if let Some(o) = offered.get_mut(w) {
+                    *o = accepted;
+                }
+                if !accepted && !queue_noted[w] {
                     queue_noted[w] = true;
                     tl.record(Event {
                         t: ts,
@@ -935,11 +1000,29 @@ impl Flight {
                     });
                 }
             }
+            if let Some(rec) = &recording {
+                // What went to a radio worker: not a lost drone's skipped tick, not a tick
+                // dropped on a full queue.
+                for (i, s) in to_record {
+                    let d = &self.drones[i];
+                    let skipped = d.link_lost && !tick.is_multiple_of(LOST_LINK_EVERY);
+                    if !skipped && offered[d.dongle] {
+                        let yaw = 2.0 * s.orientation.z.atan2(s.orientation.w);
+                        rec.setpoint(unix_ns(t), d.id, s.position, s.velocity, yaw);
+                    }
+                }
+            }
             self.publish_backlog(&workers);
             pace(self.pace, self.config.rates.tick_hz, started, t).await;
         }
         // Let the workers send the last tick's packets.
         tokio::task::yield_now().await;
+        if let Some(rec) = &recording {
+            if let Some(frames) = &frames {
+                record_frames(rec, frames);
+            }
+            record_events(rec, epoch_ns, &tl, &mut events_recorded);
+        }
 
         let end = self.clock.now().as_secs_f64();
         let radios = workers
@@ -1200,6 +1283,23 @@ impl Flight {
             ));
         }
         Ok(())
+    }
+}
+
+/// The timeline's events since the last call, to the recorder.
+fn record_events(rec: &RecordSink, epoch_ns: u64, tl: &Timeline, done: &mut usize) {
+    for e in tl.events().iter().skip(*done) {
+        let t_ns = epoch_ns.saturating_add((e.t * 1e9).round() as u64);
+        rec.event(t_ns, e);
+    }
+    *done = tl.events().len();
+}
+
+/// The mocap frames taken in since the last call, to the recorder.
+fn record_frames(rec: &RecordSink, frames: &Mutex<Vec<MocapFrame>>) {
+    let taken = std::mem::take(&mut *frames.lock().unwrap_or_else(PoisonError::into_inner));
+    for frame in taken {
+        rec.frame(frame);
     }
 }
 

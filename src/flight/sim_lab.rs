@@ -376,6 +376,7 @@ impl SimulatedFlight {
             clock: clock.clone(),
             plant: Some(Box::new(parts.lab)),
             pace,
+            recording: None,
         })?;
         Ok(Self {
             flight,
