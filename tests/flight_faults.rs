@@ -3,37 +3,19 @@
 //! the configured response and the time, and the response is carried out. And the emergency
 //! stop reaches every drone in the same radio transfer while the setpoint queues are full.
 
-use std::path::Path;
-use std::sync::OnceLock;
+mod flight_support;
+
+use flight_support::{lab, lab_square};
 use std::time::Duration;
 
 use crazyradio::sim_link::SimConfig;
 use formation_gs::flight::{
     Event, EventKind, Fault, FlightReport, FlightState, LabConfig, Pace, Response, SimulatedFlight,
 };
-use formation_gs::planner::plan::{Plan, plan};
-use formation_gs::scenario::Scenario;
 use formation_gs::sim::crazyflie::{SimCrazyflie, SimCrazyflieConfig};
 
 /// The formation starts 3.5 s after takeoff; faults are injected well into it.
 const FAULT_AT: Duration = Duration::from_secs(7);
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn lab_square() -> Plan {
-    static PLAN: OnceLock<Plan> = OnceLock::new();
-    PLAN.get_or_init(|| {
-        let scenario = Scenario::load(root().join("config/scenarios/lab-square.toml")).unwrap();
-        plan(&scenario).unwrap()
-    })
-    .clone()
-}
-
-fn lab() -> LabConfig {
-    LabConfig::load(root().join("config/lab.toml")).unwrap()
-}
 
 struct Outcome {
     report: FlightReport,

@@ -4,41 +4,21 @@
 //! mocap frames over the whole flight, link statistics once a second — a tracking-loss fault
 //! as a warning line, and `fly --record` writing the file.
 
+mod flight_support;
+
+use flight_support::{lab, lab_square, root};
 use std::io::Cursor;
-use std::path::Path;
 use std::process::Command;
-use std::sync::OnceLock;
 use std::time::Duration;
 
 use formation_gs::flight::record::{self, event_level, event_text};
-use formation_gs::flight::{
-    EventKind, Fault, FlightReport, FlightState, LabConfig, Pace, SimulatedFlight,
-};
-use formation_gs::planner::plan::{Plan, plan};
+use formation_gs::flight::{EventKind, Fault, FlightReport, FlightState, Pace, SimulatedFlight};
 use formation_gs::recorder::{
     EventLevel, FlightRecorder, RecorderOptions, Recording, RecordingMeta, read_recording,
     read_recording_file,
 };
-use formation_gs::scenario::Scenario;
 
 const BIN: &str = env!("CARGO_BIN_EXE_formation-gs");
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn lab_square() -> Plan {
-    static PLAN: OnceLock<Plan> = OnceLock::new();
-    PLAN.get_or_init(|| {
-        let scenario = Scenario::load(root().join("config/scenarios/lab-square.toml")).unwrap();
-        plan(&scenario).unwrap()
-    })
-    .clone()
-}
-
-fn lab() -> LabConfig {
-    LabConfig::load(root().join("config/lab.toml")).unwrap()
-}
 
 struct Recorded {
     report: FlightReport,
