@@ -2,7 +2,7 @@
 //! per dongle the lab config names), and a simulated mocap that streams their true poses,
 //! with faults a test can inject at a given flight time.
 //!
-//! Each drone sits behind a [`FaultyPeer`], the simulated radio's view of it, so that one
+//! Each drone sits behind a `FaultyPeer`, the simulated radio's view of it, so that one
 //! drone can go silent (a link lost for that drone alone), have the external poses it hears
 //! corrupted (a bad pose pushes the real drone off course, which the mocap then sees), and
 //! report when an emergency stop reached it. The mocap can stop seeing one body.

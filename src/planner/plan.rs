@@ -330,7 +330,7 @@ pub fn min_points(params: &PlannerParams, paths: &[Vec<Vec2>], center: &[CenterP
 /// the center's points placed along a rest-to-rest trapezoidal speed profile at half the
 /// acceleration bound (as [`min_points`] sizes the horizon), so that the formation speeds
 /// up from rest and slows down to rest; re-times the UAV paths to the center
-/// ([`FormationRef::pull`]); builds the corridors, and splits the segments that some
+/// (`FormationRef::pull`); builds the corridors, and splits the segments that some
 /// drone's corridor does not hold whole (see [`corridor::corridors`]) — in every path and
 /// the center at once, so indices stay aligned. The result therefore has at least `points`
 /// points. `ids` name the drones in errors.
