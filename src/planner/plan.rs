@@ -146,14 +146,10 @@ fn ms_since(t: Instant) -> f64 {
 /// formation's radius (its farthest UAV from the center) if that is larger — turning
 /// tighter than that would ask the inner UAVs to fly backwards while the formation turns.
 pub fn turning_radius(scenario: &Scenario) -> f64 {
-    scenario.planner.turning_radius.unwrap_or_else(|| {
-        let radius = FormationRef::of(scenario)
-            .offsets
-            .iter()
-            .map(|o| o.norm())
-            .fold(0.0, f64::max);
-        (3.0 * scenario.map.resolution).max(radius)
-    })
+    scenario
+        .planner
+        .turning_radius
+        .unwrap_or_else(|| (3.0 * scenario.map.resolution).max(FormationRef::of(scenario).radius()))
 }
 
 /// The corridors' growth limit per side (default: ten cells).
@@ -473,7 +469,7 @@ impl FormationRef {
             .iter()
             .map(|o| rotation(-self.start_heading) * o)
             .collect();
-        let radius = self.offsets.iter().map(|o| o.norm()).fold(0.0, f64::max);
+        let radius = self.radius();
         // Rows: stations chained within 2·R_safe, each sorted by lateral offset.
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by(|&a, &b| body[a].x.total_cmp(&body[b].x));
@@ -563,6 +559,11 @@ impl FormationRef {
             .collect()
     }
 
+    /// The formation's radius: its farthest UAV from the center, m.
+    pub fn radius(&self) -> f64 {
+        self.offsets.iter().map(|o| o.norm()).fold(0.0, f64::max)
+    }
+
     /// UAV i's reference point at pose `c`.
     pub fn point(&self, c: &CenterPose, i: usize) -> Vec2 {
         c.position() + rotation(c.heading - self.start_heading) * self.offsets[i]
@@ -591,7 +592,7 @@ impl FormationRef {
         // out of, a passage: two formation radii (at least a cell). A distance, not a
         // count of indices, so that the same manoeuvre flown in more time asks for less
         // acceleration (the horizon repair relies on that).
-        let radius = self.offsets.iter().map(|o| o.norm()).fold(0.0, f64::max);
+        let radius = self.radius();
         let ramp = (2.0 * radius).max(map.resolution);
         let mut arc = Vec::with_capacity(center.len());
         let mut run = 0.0;
