@@ -158,14 +158,11 @@ pub(super) fn explain_infeasible(
         return fallback;
     }
     // How far each inequality row is violated by the phase-one states (without its slack).
-    let n_state = 6 * problem.center.len();
+    let n_state = qp.layout.columns();
     let mut row_violation = vec![0.0f64; qp.kinds.len()];
     for (col, &xc) in s.solution.x.iter().enumerate().take(n_state) {
         for idx in qp.a.colptr[col]..qp.a.colptr[col + 1] {
-            let r = qp.a.rowval[idx];
-            if r >= qp.n_eq {
-                row_violation[r - qp.n_eq] += qp.a.nzval[idx] * xc;
-            }
+            row_violation[qp.a.rowval[idx]] += qp.a.nzval[idx] * xc;
         }
     }
     let mut best: Option<(usize, f64)> = None;
@@ -173,7 +170,7 @@ pub(super) fn explain_infeasible(
         if matches!(kind, RowKind::Slack) {
             continue;
         }
-        let v = row_violation[r] - qp.b[qp.n_eq + r];
+        let v = row_violation[r] - qp.b[r];
         if best.is_none_or(|(_, bv)| v > bv) {
             best = Some((r, v));
         }

@@ -1,8 +1,8 @@
 //! Distributed formation trajectory optimization (the paper's section 3.4, problem 13).
 //!
-//! Each UAV solves one sparse convex QP with clarabel ([`qp`]): positions, velocities and
-//! accelerations per sample are the variables, tied by the double integrator (14); start
-//! and goal are fixed with zero velocity; accelerations stay in the per-axis box (13f);
+//! Each UAV solves one sparse convex QP with clarabel ([`qp`]): the positions per sample are
+//! the variables, and velocities and accelerations their differences under the double
+//! integrator (14); start and goal are fixed with zero velocity; accelerations stay in the per-axis box (13f);
 //! every sample stays in the corridors of the segments it ends (13e), so the straight
 //! segment between two samples never leaves one safe corridor; the cost is the smoothness
 //! (10) plus the formation terms (11–12) against the center path and UAV i−1.
@@ -43,7 +43,7 @@ use crate::planner::geometry::{CenterPose, Rect, Vec2, rotation};
 use crate::planner::trajectory::TrajectorySample;
 pub use crate::scenario::Scheme;
 use crate::scenario::Weights;
-use qp::{a_col, q_col, v_col};
+use qp::Layout;
 
 /// Safety margins added inside the solver so that the returned samples satisfy the bounds
 /// exactly, not only to the interior-point tolerance (about 1e-8).
@@ -379,27 +379,29 @@ fn formation_targets(
 
 fn finish(
     problem: &FormationProblem,
-    drone: &DroneProblem,
+    i: usize,
     x: Option<&[f64]>,
     scp: u32,
     ipm: u32,
     status: ScpStatus,
     change: f64,
 ) -> DroneSolution {
+    let drone = &problem.drones[i];
     let id = drone.id;
     let x = x.unwrap_or(&[]);
-    let n = problem.center.len();
-    let get = |c: usize| x.get(c).copied().unwrap_or(0.0);
-    let trajectory = (0..n)
-        .map(|k| TrajectorySample {
-            t: k as f64 * problem.dt,
-            p: [get(q_col(k, 0)), get(q_col(k, 1))],
-            v: [get(v_col(k, 0)), get(v_col(k, 1))],
-            a: [get(a_col(k, 0)), get(a_col(k, 1))],
+    let layout = Layout::new(problem, i);
+    let trajectory = (0..problem.center.len())
+        .map(|k| {
+            let [p, v, a] = layout.state(x, k);
+            TrajectorySample {
+                t: k as f64 * problem.dt,
+                p,
+                v,
+                a,
+            }
         })
         .collect::<Vec<_>>();
-    // The ends are equality constraints; write their exact values, not the solver's
-    // 1e-10-accurate copies.
+    // The ends are fixed; write their values as given, not their sums of rounded terms.
     let mut trajectory = trajectory;
     if let Some(first) = trajectory.first_mut() {
         first.p = [drone.start.x, drone.start.y];

@@ -8,7 +8,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
 
 use super::diagnose::{OptimizeError, Violation, explain_infeasible};
-use super::qp::{UavData, q_col, solver_settings, status_name};
+use super::qp::{UavData, solver_settings, status_name};
 use super::separation::{
     HalfPlane, close_intervals, fallback_normal, interval_normal, worst_separation,
 };
@@ -43,7 +43,7 @@ fn solve_one(
     earlier: &[&[TrajectorySample]],
 ) -> Result<DroneSolution, OptimizeError> {
     let drone = &problem.drones[i];
-    let n = problem.center.len();
+    let layout = super::qp::Layout::new(problem, i);
     let infeasible = |step: usize, violation: Violation| OptimizeError::Infeasible {
         id: drone.id,
         step,
@@ -70,11 +70,7 @@ fn solve_one(
 
     loop {
         // Linearize around the previous iterate (none on the first pass).
-        let positions: Option<Vec<Vec2>> = iterate.as_ref().map(|x| {
-            (0..n)
-                .map(|k| Vec2::new(x[q_col(k, 0)], x[q_col(k, 1)]))
-                .collect()
-        });
+        let positions: Option<Vec<Vec2>> = iterate.as_ref().map(|x| layout.positions(x));
         if let Some(pos) = &positions {
             candidates.extend(close_intervals(pos, earlier, threshold));
         }
@@ -141,21 +137,15 @@ fn solve_one(
             }
         }
         let x = s.solution.x.clone();
-        let change = match &iterate {
-            Some(prev) => (0..n)
-                .map(|k| {
-                    Vec2::new(
-                        x[q_col(k, 0)] - prev[q_col(k, 0)],
-                        x[q_col(k, 1)] - prev[q_col(k, 1)],
-                    )
-                    .norm()
-                })
+        let pos = layout.positions(&x);
+        let change = match &positions {
+            Some(prev) => pos
+                .iter()
+                .zip(prev)
+                .map(|(a, b)| (a - b).norm())
                 .fold(0.0, f64::max),
             None => f64::INFINITY,
         };
-        let pos: Vec<Vec2> = (0..n)
-            .map(|k| Vec2::new(x[q_col(k, 0)], x[q_col(k, 1)]))
-            .collect();
         // Worst true (continuous) separation of this iterate against every earlier UAV.
         let worst = worst_separation(&pos, earlier);
         let feasible = worst.is_none_or(|(_, _, dist)| dist >= problem.r_safe);
@@ -168,7 +158,7 @@ fn solve_one(
         if converged || (feasible && !uncovered && candidates.is_empty()) {
             return Ok(finish(
                 problem,
-                drone,
+                i,
                 iterate.as_deref(),
                 scp,
                 total_ipm,
@@ -180,7 +170,7 @@ fn solve_one(
             if feasible {
                 return Ok(finish(
                     problem,
-                    drone,
+                    i,
                     iterate.as_deref(),
                     scp,
                     total_ipm,

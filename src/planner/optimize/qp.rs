@@ -1,25 +1,136 @@
-//! One UAV's QP in clarabel's form: the variables' columns, the equality block (the double
-//! integrator and the fixed ends), the inequality rows (acceleration box, sample boxes,
-//! separation half-planes), the cost, and the solver settings.
+//! One UAV's QP in clarabel's form: the variables' columns (the free positions, [`Layout`]),
+//! the inequality rows (acceleration box, sample boxes, separation half-planes), the cost,
+//! and the solver settings.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
-};
+use clarabel::solver::{DefaultSettings, NonnegativeConeT, SolverStatus, SupportedConeT};
 
 use super::separation::HalfPlane;
 use super::{FormationProblem, MARGIN_ACCEL, MARGIN_DISTANCE};
 use crate::planner::geometry::{Rect, Vec2};
 
-/// Column of a sample's variable: per sample [qx, qy, vx, vy, ax, ay].
-pub(super) const fn q_col(k: usize, d: usize) -> usize {
-    6 * k + d
+/// A linear function of the QP's columns plus a constant: how one coordinate of a sample's
+/// position, velocity or acceleration depends on the free positions.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Affine {
+    pub(super) terms: Vec<(usize, f64)>,
+    pub(super) constant: f64,
 }
-pub(super) const fn v_col(k: usize, d: usize) -> usize {
-    6 * k + 2 + d
+
+impl Affine {
+    fn constant(c: f64) -> Self {
+        Self {
+            terms: Vec::new(),
+            constant: c,
+        }
+    }
+
+    /// Σ wᵢ·eᵢ, with the terms of one column merged.
+    fn sum(parts: &[(f64, &Affine)]) -> Self {
+        let mut out = Affine::default();
+        for &(w, e) in parts {
+            out.constant += w * e.constant;
+            for &(col, v) in &e.terms {
+                match out.terms.iter_mut().find(|(c, _)| *c == col) {
+                    Some(t) => t.1 += w * v,
+                    None => out.terms.push((col, w * v)),
+                }
+            }
+        }
+        out
+    }
+
+    fn scaled(&self, w: f64) -> Self {
+        Affine::sum(&[(w, self)])
+    }
+
+    /// The value at `x` (columns past its end read as 0).
+    pub(super) fn at(&self, x: &[f64]) -> f64 {
+        self.constant
+            + self
+                .terms
+                .iter()
+                .map(|&(c, v)| v * x.get(c).copied().unwrap_or(0.0))
+                .sum::<f64>()
+    }
 }
-pub(super) const fn a_col(k: usize, d: usize) -> usize {
-    6 * k + 4 + d
+
+/// Which samples are free and how the rest of the state follows from them.
+///
+/// Only positions are variables: the double integrator (14) gives v^k = (q^(k+1) − q^k)/Δt
+/// and a^k = (v^(k+1) − v^k)/Δt, so velocities and accelerations are differences of
+/// positions and the dynamics need no equality rows. The ends (13b) fix q^0 = q^1 = start
+/// (v^0 = 0), q^L = goal, v^L = 0 and a^L = 0, so the columns are q^2 … q^(L−1), two per
+/// sample. A third of the variables and none of the equalities of the full-state form:
+/// the KKT system clarabel factors every iteration is about half the size.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Layout {
+    last: usize,
+    dt: f64,
+    start: Vec2,
+    goal: Vec2,
+}
+
+impl Layout {
+    pub(super) fn new(problem: &FormationProblem, i: usize) -> Self {
+        let drone = &problem.drones[i];
+        Self {
+            last: problem.center.len().saturating_sub(1),
+            dt: problem.dt,
+            start: drone.start,
+            goal: drone.goal,
+        }
+    }
+
+    /// The number of state columns (the slacks come after them).
+    pub(super) fn columns(&self) -> usize {
+        2 * self.last.saturating_sub(2)
+    }
+
+    /// q^k along axis d.
+    pub(super) fn q(&self, k: usize, d: usize) -> Affine {
+        if k <= 1 {
+            Affine::constant(self.start[d])
+        } else if k >= self.last {
+            Affine::constant(self.goal[d])
+        } else {
+            Affine {
+                terms: vec![(2 * (k - 2) + d, 1.0)],
+                constant: 0.0,
+            }
+        }
+    }
+
+    /// v^k along axis d.
+    pub(super) fn v(&self, k: usize, d: usize) -> Affine {
+        if k >= self.last {
+            return Affine::constant(0.0);
+        }
+        let r = 1.0 / self.dt;
+        Affine::sum(&[(r, &self.q(k + 1, d)), (-r, &self.q(k, d))])
+    }
+
+    /// a^k along axis d.
+    pub(super) fn a(&self, k: usize, d: usize) -> Affine {
+        if k >= self.last {
+            return Affine::constant(0.0);
+        }
+        let r = 1.0 / self.dt;
+        Affine::sum(&[(r, &self.v(k + 1, d)), (-r, &self.v(k, d))])
+    }
+
+    /// The positions of a solution.
+    pub(super) fn positions(&self, x: &[f64]) -> Vec<Vec2> {
+        (0..=self.last)
+            .map(|k| Vec2::new(self.q(k, 0).at(x), self.q(k, 1).at(x)))
+            .collect()
+    }
+
+    /// Sample k of a solution: (position, velocity, acceleration).
+    pub(super) fn state(&self, x: &[f64], k: usize) -> [[f64; 2]; 3] {
+        let of = |f: fn(&Self, usize, usize) -> Affine| [f(self, k, 0).at(x), f(self, k, 1).at(x)];
+        [of(Self::q), of(Self::v), of(Self::a)]
+    }
 }
 
 /// What an inequality row of the QP stands for, for diagnostics.
@@ -38,9 +149,13 @@ pub(super) struct Qp {
     pub(super) a: CscMatrix<f64>,
     pub(super) b: Vec<f64>,
     pub(super) cones: Vec<SupportedConeT<f64>>,
-    /// Kind of each row after the equality block.
+    /// Kind of each row (all rows are inequalities).
     pub(super) kinds: Vec<RowKind>,
-    pub(super) n_eq: usize,
+    /// The objective's constant (what the fixed samples contribute), left out of P and c:
+    /// the objective is ½xᵀPx + cᵀx + constant.
+    pub(super) constant: f64,
+    /// The state columns' layout.
+    pub(super) layout: Layout,
 }
 
 /// Sorted sparse triplets → CSC, summing duplicates and keeping explicit zeros (so the
@@ -81,9 +196,15 @@ struct Inequalities {
 }
 
 impl Inequalities {
-    /// Adds the row Σ coeff·x ≤ rhs (with its own slack column if `slack`).
-    fn push(&mut self, coeffs: &[(usize, f64)], rhs: f64, kind: RowKind, slack: bool) {
-        for &(c, v) in coeffs {
+    /// Adds the row e(x) ≤ rhs (with its own slack column if `slack`). A row on fixed
+    /// samples alone is left out when it holds, and kept (empty) when it does not, so the
+    /// solver reports the infeasibility and phase one names it.
+    fn push(&mut self, e: &Affine, rhs: f64, kind: RowKind, slack: bool) {
+        let rhs = rhs - e.constant;
+        if e.terms.is_empty() && !slack && rhs >= 0.0 {
+            return;
+        }
+        for &(c, v) in &e.terms {
             self.at.push((self.row, c, v));
         }
         if slack {
@@ -116,157 +237,142 @@ impl UavData<'_> {
     /// slack and only the slacks are minimized (used to explain infeasibility).
     pub fn build(&self, planes: &[HalfPlane], phase_one: bool) -> Qp {
         let p = self.problem;
-        let drone = &p.drones[self.i];
-        let n = self.samples();
-        let last = n - 1;
-        let dt = p.dt;
-        let w = &p.weights;
-        let n_state = 6 * n;
-
-        let mut rows = 0usize;
-        let mut at: Vec<(usize, usize, f64)> = Vec::with_capacity(40 * n + 6 * planes.len());
-        let mut b: Vec<f64> = Vec::with_capacity(16 * n + 4 * planes.len());
-
-        // Equalities: the double integrator (14) and the fixed ends (13b).
-        for k in 0..last {
-            for d in 0..2 {
-                at.push((rows, q_col(k + 1, d), 1.0));
-                at.push((rows, q_col(k, d), -1.0));
-                at.push((rows, v_col(k, d), -dt));
-                b.push(0.0);
-                rows += 1;
-                at.push((rows, v_col(k + 1, d), 1.0));
-                at.push((rows, v_col(k, d), -1.0));
-                at.push((rows, a_col(k, d), -dt));
-                b.push(0.0);
-                rows += 1;
-            }
-        }
-        for d in 0..2 {
-            for (col, val) in [
-                (q_col(0, d), drone.start[d]),
-                (v_col(0, d), 0.0),
-                (q_col(last, d), drone.goal[d]),
-                (v_col(last, d), 0.0),
-                // The last sample hovers: its acceleration only enters the cost.
-                (a_col(last, d), 0.0),
-            ] {
-                at.push((rows, col, 1.0));
-                b.push(val);
-                rows += 1;
-            }
-        }
-        let n_eq = rows;
+        let layout = Layout::new(p, self.i);
+        let last = self.samples() - 1;
+        let n_state = layout.columns();
 
         // Inequalities (Ax ≤ b). In phase one each gets its own slack column; separation
         // half-planes always carry one (elastic SCP).
         let mut ineq = Inequalities {
-            at,
-            b,
+            at: Vec::with_capacity(12 * last + 3 * planes.len()),
+            b: Vec::with_capacity(8 * last + 2 * planes.len()),
             kinds: Vec::new(),
-            row: rows,
+            row: 0,
             slack_col: n_state,
         };
         let a_lim = p.a_max - MARGIN_ACCEL;
         for k in 0..last {
             for d in 0..2 {
                 let kind = RowKind::Accel { k, d };
-                let col = a_col(k, d);
-                ineq.push(&[(col, 1.0)], a_lim, kind, phase_one);
-                ineq.push(&[(col, -1.0)], a_lim, kind, phase_one);
+                let a = layout.a(k, d);
+                ineq.push(&a, a_lim, kind, phase_one);
+                ineq.push(&a.scaled(-1.0), a_lim, kind, phase_one);
             }
         }
         for k in 1..last {
             let Some(bx) = self.boxes[k] else { continue };
             for d in 0..2 {
                 let kind = RowKind::Corridor { k };
-                let col = q_col(k, d);
-                ineq.push(&[(col, 1.0)], bx.max[d] - MARGIN_DISTANCE, kind, phase_one);
-                ineq.push(
-                    &[(col, -1.0)],
-                    -(bx.min[d] + MARGIN_DISTANCE),
-                    kind,
-                    phase_one,
-                );
+                let q = layout.q(k, d);
+                ineq.push(&q, bx.max[d] - MARGIN_DISTANCE, kind, phase_one);
+                let rhs = -(bx.min[d] + MARGIN_DISTANCE);
+                ineq.push(&q.scaled(-1.0), rhs, kind, phase_one);
             }
         }
         for h in planes {
             // n·(q_i − o) ≥ d  ⇔  −n·q_i − σ ≤ −d − n·o
-            ineq.push(
-                &[(q_col(h.k, 0), -h.n.x), (q_col(h.k, 1), -h.n.y)],
-                -(h.distance + MARGIN_DISTANCE) - h.n.dot(&h.other),
-                RowKind::Separation { j: h.j, k: h.k },
-                true,
-            );
+            let e = Affine::sum(&[(-h.n.x, &layout.q(h.k, 0)), (-h.n.y, &layout.q(h.k, 1))]);
+            let rhs = -(h.distance + MARGIN_DISTANCE) - h.n.dot(&h.other);
+            ineq.push(&e, rhs, RowKind::Separation { j: h.j, k: h.k }, true);
         }
         let Inequalities {
             mut at,
             mut b,
             mut kinds,
-            row: mut rows,
+            mut row,
             slack_col,
         } = ineq;
         let n_slack = slack_col - n_state;
         for s in 0..n_slack {
-            at.push((rows, n_state + s, -1.0));
+            at.push((row, n_state + s, -1.0));
             b.push(0.0);
             kinds.push(RowKind::Slack);
-            rows += 1;
+            row += 1;
         }
         let ncols = n_state + n_slack;
 
-        // Cost.
-        let mut pt: Vec<(usize, usize, f64)> = Vec::with_capacity(20 * n);
-        let mut c = vec![0.0; ncols];
+        let mut cost = Cost {
+            pt: Vec::with_capacity(12 * last + n_state),
+            c: vec![0.0; ncols],
+            constant: 0.0,
+        };
         if phase_one {
-            c[n_state..].iter_mut().for_each(|x| *x = 1.0);
+            cost.c[n_state..].iter_mut().for_each(|x| *x = 1.0);
         } else {
-            // Smoothness (10): s^k = β1 (v^(k+1) − v^k) + β2 (a^(k+1) − a^k), k = 1..L−1.
-            for k in 1..last {
-                for d in 0..2 {
-                    let terms = [
-                        (v_col(k, d), -w.beta1),
-                        (v_col(k + 1, d), w.beta1),
-                        (a_col(k, d), -w.beta2),
-                        (a_col(k + 1, d), w.beta2),
-                    ];
-                    for &(ci, wi) in &terms {
-                        for &(cj, wj) in &terms {
-                            if ci <= cj {
-                                pt.push((ci, cj, 2.0 * w.p * wi * wj));
-                            }
-                        }
-                    }
-                }
-            }
-            // Formation (11–12), k = 1..L: q‖c_k − g q^k‖².
-            for k in 1..n {
-                for d in 0..2 {
-                    let col = q_col(k, d);
-                    pt.push((col, col, 2.0 * w.q * self.gain * self.gain));
-                    c[col] -= 2.0 * w.q * self.gain * self.targets[k][d];
-                }
-            }
+            self.add_objective(&layout, &mut cost);
             // Exact L1 penalty on separation slacks: far above any multiplier the
             // formation and smoothness terms can produce.
+            let w = &p.weights;
             let rho = 1e3 * (1.0 + w.q * self.gain * self.gain + w.p * (w.beta1 + w.beta2));
-            c[n_state..].iter_mut().for_each(|x| *x = rho);
+            cost.c[n_state..].iter_mut().for_each(|x| *x = rho);
         }
         // Keep the P pattern independent of the weights' values (and never empty).
-        for col in 0..n_state {
-            pt.push((col, col, 0.0));
+        for col in 0..n_state.max(ncols.min(1)) {
+            cost.pt.push((col, col, 0.0));
         }
 
-        let n_ineq = rows - n_eq;
         Qp {
-            p: csc(ncols, ncols, pt),
-            c,
-            a: csc(rows, ncols, at),
+            p: csc(ncols, ncols, cost.pt),
+            c: cost.c,
+            a: csc(row, ncols, at),
             b,
-            cones: vec![ZeroConeT(n_eq), NonnegativeConeT(n_ineq)],
+            cones: vec![NonnegativeConeT(row)],
             kinds,
-            n_eq,
+            constant: cost.constant,
+            layout,
         }
+    }
+
+    /// The objective (13a) in the free positions: the smoothness (10) and the formation
+    /// terms (11–12), each a weighted square of an affine function.
+    fn add_objective(&self, layout: &Layout, cost: &mut Cost) {
+        let w = &self.problem.weights;
+        let last = self.samples() - 1;
+        // Smoothness (10): s^k = β1 (v^(k+1) − v^k) + β2 (a^(k+1) − a^k), k = 1..L−1.
+        for k in 1..last {
+            for d in 0..2 {
+                let s = Affine::sum(&[
+                    (w.beta1, &layout.v(k + 1, d)),
+                    (-w.beta1, &layout.v(k, d)),
+                    (w.beta2, &layout.a(k + 1, d)),
+                    (-w.beta2, &layout.a(k, d)),
+                ]);
+                cost.add_square(w.p, &s);
+            }
+        }
+        // Formation (11–12), k = 1..L: q‖c_k − g q^k‖².
+        for k in 1..=last {
+            for d in 0..2 {
+                let e = Affine::sum(&[(self.gain, &layout.q(k, d))]);
+                let e = Affine {
+                    constant: e.constant - self.targets[k][d],
+                    ..e
+                };
+                cost.add_square(w.q, &e);
+            }
+        }
+    }
+}
+
+/// The cost under construction: P's upper-triangle triplets, c and the constant.
+struct Cost {
+    pt: Vec<(usize, usize, f64)>,
+    c: Vec<f64>,
+    constant: f64,
+}
+
+impl Cost {
+    /// Adds w·e(x)² = ½xᵀ(2w eₓeₓᵀ)x + 2w e₀ eₓᵀx + w e₀².
+    fn add_square(&mut self, w: f64, e: &Affine) {
+        for &(ci, vi) in &e.terms {
+            for &(cj, vj) in &e.terms {
+                if ci <= cj {
+                    self.pt.push((ci, cj, 2.0 * w * vi * vj));
+                }
+            }
+            self.c[ci] += 2.0 * w * e.constant * vi;
+        }
+        self.constant += w * e.constant * e.constant;
     }
 }
 
@@ -281,6 +387,10 @@ pub(super) fn solver_settings() -> DefaultSettings<f64> {
         // default 1e-8 so the distance margins above hold.
         tol_gap_abs: 1e-6,
         tol_gap_rel: 1e-6,
+        // These KKT systems are small and well regularized: refining each solve cost a
+        // quarter of the solver's time (narrow-aisle's optimization 53 → 41 ms without it)
+        // and changed neither the iteration counts nor the plans' figures.
+        iterative_refinement_enable: false,
         ..DefaultSettings::default()
     }
 }

@@ -9,7 +9,7 @@ use std::collections::HashMap;
 use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
 
 use super::diagnose::{OptimizeError, Violation, explain_infeasible};
-use super::qp::{UavData, q_col, solver_settings, status_name};
+use super::qp::{Layout, UavData, solver_settings, status_name};
 use super::separation::{HalfPlane, split_planes, worst_pair};
 use super::{
     DAMPED_FROM, FormationProblem, OptimizeSettings, Optimized, Scheme, ScpStatus, finish,
@@ -33,7 +33,6 @@ pub(super) fn solve(
     boxes: &[Vec<Option<Rect>>],
 ) -> Result<Optimized, OptimizeError> {
     let n_uav = problem.drones.len();
-    let samples = problem.center.len();
     let threads = match settings.threads {
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         t => t,
@@ -41,11 +40,7 @@ pub(super) fn solve(
     .min(n_uav)
     .max(1);
     let threshold = problem.separation_target() + settings.candidate_margin;
-    let positions_of = |x: &[f64]| -> Vec<Vec2> {
-        (0..samples)
-            .map(|k| Vec2::new(x[q_col(k, 0)], x[q_col(k, 1)]))
-            .collect()
-    };
+    let layouts: Vec<Layout> = (0..n_uav).map(|i| Layout::new(problem, i)).collect();
 
     // Round 0 linearizes around the searched paths, which keep the formation's spacing
     // (or R_safe, where it is squeezed) wherever the map lets them.
@@ -71,7 +66,7 @@ pub(super) fn solve(
             let (mut x, iterations, value) = result?;
             objective += value;
             // The state only: the slack columns vary with the planes.
-            x.truncate(6 * samples);
+            x.truncate(layouts[i].columns());
             solves[i] += 1;
             ipm[i] += iterations;
             let x = match &states[i] {
@@ -82,7 +77,7 @@ pub(super) fn solve(
                     .collect(),
                 _ => x,
             };
-            let pos = positions_of(&x);
+            let pos = layouts[i].positions(&x);
             change[i] = pos
                 .iter()
                 .zip(&positions[i])
@@ -131,10 +126,10 @@ pub(super) fn solve(
                 .drones
                 .iter()
                 .enumerate()
-                .map(|(i, d)| {
+                .map(|(i, _)| {
                     finish(
                         problem,
-                        d,
+                        i,
                         states[i].as_deref(),
                         solves[i],
                         ipm[i],
@@ -223,12 +218,9 @@ fn solve_uav(
         gain,
     };
     let qp = data.build(planes, false);
-    // The QP leaves out the formation cost's constant q‖c_k‖²; the stopping rule compares
-    // objectives across rounds, whose targets move, so it needs it.
-    let constant: f64 = data.targets[1..]
-        .iter()
-        .map(|t| problem.weights.q * t.norm_squared())
-        .sum();
+    // The stopping rule compares objectives across rounds, whose targets move, so it
+    // needs the constant the QP leaves out.
+    let constant = qp.constant;
     let mut s = DefaultSolver::new(&qp.p, &qp.c, &qp.a, &qp.b, &qp.cones, solver_settings())
         .map_err(|e| OptimizeError::Input(format!("UAV {id}: {e}")))?;
     s.solve();
