@@ -119,6 +119,16 @@ impl Layout {
         Affine::sum(&[(r, &self.v(k + 1, d)), (-r, &self.v(k, d))])
     }
 
+    /// The state columns of a trajectory through `positions` (one per sample).
+    pub(super) fn columns_at(&self, positions: &[Vec2]) -> Vec<f64> {
+        (2..self.last)
+            .flat_map(|k| {
+                let p = positions.get(k).copied().unwrap_or(self.start);
+                [p.x, p.y]
+            })
+            .collect()
+    }
+
     /// The positions of a solution.
     pub(super) fn positions(&self, x: &[f64]) -> Vec<Vec2> {
         (0..=self.last)
@@ -156,6 +166,57 @@ pub(super) struct Qp {
     pub(super) constant: f64,
     /// The state columns' layout.
     pub(super) layout: Layout,
+}
+
+impl Qp {
+    /// Each row's slack b − Ax at `x` (columns past its end, such as the separation
+    /// slacks of a state-only vector, read as 0): negative where x violates the row.
+    pub(super) fn slacks(&self, x: &[f64]) -> Vec<f64> {
+        let mut s = self.b.clone();
+        for (col, &xc) in x.iter().enumerate().take(self.a.n) {
+            for idx in self.a.colptr[col]..self.a.colptr[col + 1] {
+                s[self.a.rowval[idx]] -= self.a.nzval[idx] * xc;
+            }
+        }
+        s
+    }
+
+    /// The same QP with only the rows `keep` marks (the columns and the cost unchanged).
+    pub(super) fn with_rows(&self, keep: &[bool]) -> Qp {
+        let mut index = vec![usize::MAX; self.b.len()];
+        let mut b = Vec::new();
+        let mut kinds = Vec::new();
+        for (r, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
+            index[r] = b.len();
+            b.push(self.b[r]);
+            kinds.push(self.kinds[r]);
+        }
+        let mut colptr = Vec::with_capacity(self.a.n + 1);
+        let mut rowval = Vec::new();
+        let mut nzval = Vec::new();
+        colptr.push(0);
+        for col in 0..self.a.n {
+            for idx in self.a.colptr[col]..self.a.colptr[col + 1] {
+                let r = index[self.a.rowval[idx]];
+                if r != usize::MAX {
+                    rowval.push(r);
+                    nzval.push(self.a.nzval[idx]);
+                }
+            }
+            colptr.push(rowval.len());
+        }
+        let rows = b.len();
+        Qp {
+            p: self.p.clone(),
+            c: self.c.clone(),
+            a: CscMatrix::new(rows, self.a.n, colptr, rowval, nzval),
+            b,
+            cones: vec![NonnegativeConeT(rows)],
+            kinds,
+            constant: self.constant,
+            layout: self.layout,
+        }
+    }
 }
 
 /// Sorted sparse triplets → CSC, summing duplicates and keeping explicit zeros (so the

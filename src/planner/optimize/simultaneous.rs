@@ -2,14 +2,16 @@
 //! other UAVs' trajectories of the round before (the first round against the searched
 //! paths), with each close pair's separation split between the two
 //! ([`split_planes`](super::separation::split_planes)). A round's QPs are independent, so
-//! they run on scoped worker threads, one per core.
+//! they run on scoped worker threads, one per core. Each QP is first solved without the
+//! bound rows that have room to spare at the UAV's previous trajectory, then checked
+//! against all of them ([`WATCH_ACCEL`]).
 
 use std::collections::HashMap;
 
 use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
 
 use super::diagnose::{OptimizeError, Violation, explain_infeasible};
-use super::qp::{Layout, UavData, solver_settings, status_name};
+use super::qp::{Layout, Qp, RowKind, UavData, solver_settings, status_name};
 use super::separation::{HalfPlane, split_planes, worst_pair};
 use super::{
     DAMPED_FROM, FormationProblem, OptimizeSettings, Optimized, Scheme, ScpStatus, finish,
@@ -54,7 +56,14 @@ pub(super) fn solve(
     let mut last_objective = f64::INFINITY;
     loop {
         let planes = split_planes(problem, boxes, &positions, threshold, &mut normals);
-        let solved = run_round(problem, boxes, &positions, &planes, threads);
+        let references: Vec<Vec<f64>> = (0..n_uav)
+            .map(|i| {
+                states[i]
+                    .clone()
+                    .unwrap_or_else(|| layouts[i].columns_at(&positions[i]))
+            })
+            .collect();
+        let solved = run_round(problem, boxes, &positions, &planes, &references, threads);
         round += 1;
         let mut objective = 0.0;
         let step = if round > DAMPED_FROM {
@@ -154,10 +163,11 @@ fn run_round(
     boxes: &[Vec<Option<Rect>>],
     positions: &[Vec<Vec2>],
     planes: &[Vec<HalfPlane>],
+    references: &[Vec<f64>],
     threads: usize,
 ) -> Vec<Solved> {
     let n_uav = problem.drones.len();
-    let one = |i: usize| solve_uav(problem, &boxes[i], positions, &planes[i], i);
+    let one = |i: usize| solve_uav(problem, &boxes[i], positions, &planes[i], &references[i], i);
     if threads <= 1 {
         return (0..n_uav).map(one).collect();
     }
@@ -198,13 +208,79 @@ fn run_round(
         .collect()
 }
 
+/// The first solve of a round leaves out the bound rows with room to spare at the UAV's
+/// previous trajectory: acceleration rows with more than [`WATCH_ACCEL`] · a_max, corridor
+/// rows with more than [`WATCH_DISTANCE`]. Most samples cruise far from both, and every row
+/// left out shrinks the KKT system clarabel factors each iteration (on swarm16 about 85 % of
+/// the rows). The solution is then checked against every row; where it violates one, the
+/// rows of that kind within [`WATCH_WINDOW`] samples of it are added (an acceleration pushed
+/// back at one sample moves to its neighbours), with every row it comes within the same
+/// room of, and the QP is solved again: what is returned satisfies all the rows.
+const WATCH_ACCEL: f64 = 0.5;
+/// See [`WATCH_ACCEL`], m.
+const WATCH_DISTANCE: f64 = 1.0;
+/// See [`WATCH_ACCEL`], samples.
+const WATCH_WINDOW: usize = 3;
+/// After this many solves with rows left out, the QP is solved with all of them.
+const WATCH_SOLVES: u32 = 6;
+
+/// Whether a bound row has little room: true for the rows that are always kept.
+fn tight(kind: &RowKind, room: f64, a_max: f64) -> bool {
+    match kind {
+        RowKind::Accel { .. } => room < WATCH_ACCEL * a_max,
+        RowKind::Corridor { .. } => room < WATCH_DISTANCE,
+        RowKind::Separation { .. } | RowKind::Slack => true,
+    }
+}
+
+/// The rows to solve with at `x`: the tight ones ([`tight`]).
+fn watched_rows(qp: &Qp, x: &[f64], a_max: f64) -> Vec<bool> {
+    qp.slacks(x)
+        .iter()
+        .zip(&qp.kinds)
+        .map(|(&room, kind)| tight(kind, room, a_max))
+        .collect()
+}
+
+/// Adds to `keep` what a solution `x` of the kept rows asks for; false if it violates no
+/// row left out (and so satisfies the whole QP).
+fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
+    let room = qp.slacks(x);
+    let step = |kind: &RowKind| match kind {
+        RowKind::Accel { k, .. } | RowKind::Corridor { k } => Some(*k),
+        _ => None,
+    };
+    let mut hit: Vec<(bool, usize)> = Vec::new();
+    for ((&r, &kept), kind) in room.iter().zip(keep.iter()).zip(&qp.kinds) {
+        if !kept
+            && r < 0.0
+            && let Some(k) = step(kind)
+        {
+            hit.push((matches!(kind, RowKind::Accel { .. }), k));
+        }
+    }
+    if hit.is_empty() {
+        return false;
+    }
+    for ((kept, kind), &r) in keep.iter_mut().zip(&qp.kinds).zip(&room) {
+        let near = step(kind).is_some_and(|k| {
+            let accel = matches!(kind, RowKind::Accel { .. });
+            hit.iter()
+                .any(|&(a, h)| a == accel && k.abs_diff(h) <= WATCH_WINDOW)
+        });
+        *kept |= near || tight(kind, r, a_max);
+    }
+    true
+}
+
 /// UAV i's QP of one round: its half-planes, and the formation term against UAV i − 1's
-/// previous-round positions.
+/// previous-round positions; `reference` is its previous state (the watched rows').
 fn solve_uav(
     problem: &FormationProblem,
     boxes: &[Option<Rect>],
     positions: &[Vec<Vec2>],
     planes: &[HalfPlane],
+    reference: &[f64],
     i: usize,
 ) -> Solved {
     let id = problem.drones[i].id;
@@ -217,26 +293,49 @@ fn solve_uav(
         targets,
         gain,
     };
-    let qp = data.build(planes, false);
-    // The stopping rule compares objectives across rounds, whose targets move, so it
-    // needs the constant the QP leaves out.
-    let constant = qp.constant;
-    let mut s = DefaultSolver::new(&qp.p, &qp.c, &qp.a, &qp.b, &qp.cones, solver_settings())
-        .map_err(|e| OptimizeError::Input(format!("UAV {id}: {e}")))?;
-    s.solve();
-    match s.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok((
-            s.solution.x.clone(),
-            s.solution.iterations,
-            s.solution.obj_val + constant,
-        )),
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-            Err(explain_infeasible(&data, planes, id))
+    let full = data.build(planes, false);
+    let mut keep = watched_rows(&full, reference, problem.a_max);
+    let mut iterations = 0;
+    let mut solves = 0;
+    loop {
+        solves += 1;
+        if solves > WATCH_SOLVES {
+            keep.fill(true);
         }
-        other => Err(OptimizeError::Solver {
+        let qp = full.with_rows(&keep);
+        let mut s = DefaultSolver::new(&qp.p, &qp.c, &qp.a, &qp.b, &qp.cones, solver_settings())
+            .map_err(|e| OptimizeError::Input(format!("UAV {id}: {e}")))?;
+        s.solve();
+        iterations += s.solution.iterations;
+        tracing::trace!(
             id,
-            status: status_name(other),
-            iterations: s.solution.iterations,
-        }),
+            solves,
+            rows = qp.b.len(),
+            of = full.b.len(),
+            "QP solved"
+        );
+        match s.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+            // Fewer rows than the whole QP: it is infeasible too, and phase one sees all.
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                return Err(explain_infeasible(&data, planes, id));
+            }
+            other => {
+                return Err(OptimizeError::Solver {
+                    id,
+                    status: status_name(other),
+                    iterations,
+                });
+            }
+        }
+        if !widen(&full, &s.solution.x, problem.a_max, &mut keep) {
+            // The stopping rule compares objectives across rounds, whose targets move, so
+            // it needs the constant the QP leaves out.
+            return Ok((
+                s.solution.x.clone(),
+                iterations,
+                s.solution.obj_val + full.constant,
+            ));
+        }
     }
 }
