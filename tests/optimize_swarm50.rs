@@ -1,10 +1,8 @@
 //! Fifty UAVs (a 10 × 5 grid on a 300 × 300 m map with a seeded forest, `swarm50.toml`): the
 //! whole planner, judged by the independent checker like every shipped scenario.
 //!
-//! `#[ignore]`d: the plan takes tens of seconds even in the release profile on a 2-core machine
-//! (36.6 s at load ≈ 2, L = 632 after the horizon repair, 13 simultaneous rounds; README,
-//! Planner) and far longer in the test profile, beyond the CI budget:
-//! `cargo test --release --test optimize_swarm50 -- --ignored --nocapture`.
+//! The searched horizon (L = 528) is infeasible; the horizon repair plans at L = 632. About
+//! 11 s in the test profile on a 2-core machine, 9.6 s in release (README, Planner).
 
 mod optimize_support;
 
@@ -13,7 +11,6 @@ use formation_gs::scenario::Scenario;
 use optimize_support::{CheckInput, check, check_metrics};
 
 #[test]
-#[ignore = "one 50-UAV plan: tens of seconds even in release (README, Planner)"]
 fn swarm50_plans_and_passes_the_independent_checker() {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),

@@ -1,11 +1,8 @@
 //! swarm16 across cruise speeds. The priority-ordered scheme fell off a cliff at some (1.5 and
 //! 2.2 m/s failed on a named separation error: UAV i ignored the UAVs after it); the
-//! simultaneous scheme must plan at every one and pass the independent checker.
-//!
-//! In CI: the two speeds that failed and the top of the range. The whole 1.0–3.0 m/s sweep in
-//! 0.1 m/s steps (21 plans, spread over the cores) is `#[ignore]`d — one swarm16 plan takes
-//! 10–50 s in the test profile on a loaded 2-core machine (see the README for its measured
-//! wall time): `cargo test --release --test optimize_sweep -- --ignored`.
+//! simultaneous scheme must plan at every one from 1.0 to 3.0 m/s in 0.1 m/s steps and pass
+//! the independent checker. The 21 plans are spread over the cores: 34 s in the test profile
+//! on a 2-core machine, 29 s in release.
 
 mod optimize_support;
 
@@ -70,13 +67,6 @@ fn sweep(speeds: &[u32]) -> Vec<String> {
 }
 
 #[test]
-fn swarm16_plans_where_priority_order_failed() {
-    let failures = sweep(&[15, 22, 30]);
-    assert!(failures.is_empty(), "{failures:#?}");
-}
-
-#[test]
-#[ignore = "21 swarm16 plans: minutes in the test profile (README, Planner)"]
 fn swarm16_plans_at_every_cruise_speed_from_1_to_3_m_s() {
     let started = std::time::Instant::now();
     let speeds: Vec<u32> = (10..=30).collect();

@@ -339,3 +339,91 @@ fn solve_uav(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::geometry::CenterPose;
+    use crate::planner::optimize::DroneProblem;
+    use crate::scenario::Weights;
+
+    /// One UAV flying 6 m along x in a corridor 3 m wide, its formation target 3 m to the
+    /// side of it: at the straight searched path every bound row has room, so the first
+    /// solve leaves them all out and its solution runs off to the target.
+    fn pulled_aside() -> (FormationProblem, Vec<Option<Rect>>) {
+        let n = 31;
+        let corridor = Rect::new(Vec2::new(-1.0, -1.5), Vec2::new(7.0, 1.5));
+        let path: Vec<Vec2> = (0..n)
+            .map(|k| Vec2::new(6.0 * k as f64 / (n - 1) as f64, 0.0))
+            .collect();
+        let problem = FormationProblem {
+            dt: 0.2,
+            a_max: 2.0,
+            r_safe: 0.4,
+            flight_margin: 0.0,
+            weights: Weights::default(),
+            shape: vec![Vec2::zeros()],
+            start_heading: 0.0,
+            center: path
+                .iter()
+                .map(|p| CenterPose {
+                    x: p.x,
+                    y: 3.0,
+                    heading: 0.0,
+                })
+                .collect(),
+            drones: vec![DroneProblem {
+                id: 1,
+                start: path[0],
+                goal: path[n - 1],
+                path: path.clone(),
+                corridors: vec![corridor; n],
+            }],
+        };
+        (problem, vec![Some(corridor); n])
+    }
+
+    #[test]
+    fn a_solution_with_rows_left_out_is_solved_again_until_every_row_holds() {
+        let (problem, boxes) = pulled_aside();
+        let layout = Layout::new(&problem, 0);
+        let positions = vec![problem.drones[0].path.clone()];
+        let reference = layout.columns_at(&positions[0]);
+        let (x, _, _) = solve_uav(&problem, &boxes, &positions, &[], &reference, 0).unwrap();
+
+        let (targets, gain) = formation_targets(&problem, 0, None);
+        let full = UavData {
+            problem: &problem,
+            i: 0,
+            boxes: &boxes,
+            targets,
+            gain,
+        }
+        .build(&[], false);
+        let left_out: Vec<bool> = watched_rows(&full, &reference, problem.a_max)
+            .iter()
+            .map(|kept| !kept)
+            .collect();
+        assert!(left_out.iter().filter(|&&l| l).count() > full.b.len() / 2);
+        let room = full.slacks(&x);
+        // Every row holds, to the solver's feasibility tolerance.
+        let worst = room.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(worst > -1e-7, "a row is violated by {worst}");
+        // And some that the first solve left out bind: without the check they would not hold.
+        let binding = room
+            .iter()
+            .zip(&left_out)
+            .filter(|&(&r, &l)| l && r < 1e-6)
+            .count();
+        assert!(
+            binding > 0,
+            "no row left out at the reference binds at the solution"
+        );
+        let y_max = layout
+            .positions(&x)
+            .iter()
+            .map(|p| p.y)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!((1.4..=1.5).contains(&y_max), "flew at y = {y_max}");
+    }
+}
