@@ -203,3 +203,19 @@ fn print_swarm16_forest() {
     }
     println!("]");
 }
+
+/// lab-square's gap is the only way: the formation-aware search must not bend the center
+/// round it (which a shot refused there once did: one step longer, its worst pair 14 % worse),
+/// so with the default footprint weight its center path is the point search's.
+#[test]
+fn where_the_gap_is_the_only_way_the_footprint_changes_nothing() {
+    let with = load("lab-square");
+    assert!(with.planner.footprint_weight > 0.0);
+    let mut without = with.clone();
+    without.planner.footprint_weight = 0.0;
+    let (a, b) = (
+        formation_gs::planner::search(&with).unwrap(),
+        formation_gs::planner::search(&without).unwrap(),
+    );
+    assert_eq!(a.center_search, b.center_search);
+}

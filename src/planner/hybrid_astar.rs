@@ -159,15 +159,19 @@ pub fn hybrid_astar(
     };
     // A shot (which ends the search, whatever its cost) may not pass narrower than its own
     // ends: otherwise, once the goal is in sight, it would cut past obstacle corners the
-    // primitives kept the formation's room from.
+    // primitives kept the formation's room from. Nor narrower than every way from its start
+    // to the goal must (its bottleneck): where a gap is the only way, the shot may take it
+    // as the primitives would, only straighter.
+    let bottleneck = (p.footprint_weight > 0.0).then(|| bottleneck_field(map, goal.position(), d));
     let room_floor = |pos: Vec2| {
-        if p.footprint_weight > 0.0 {
-            p.footprint
-                .min(map.room(pos))
-                .min(map.room(goal.position()))
-        } else {
-            0.0
-        }
+        let Some(bottleneck) = &bottleneck else {
+            return 0.0;
+        };
+        let through = map.cell_of(pos).map_or(0.0, |c| bottleneck[map.index(c)]);
+        p.footprint
+            .min(map.room(pos))
+            .min(map.room(goal.position()))
+            .min(through)
     };
     let kappa = 1.0 / p.turning_radius;
     let curvatures = [0.0, kappa, -kappa, 0.5 * kappa, -0.5 * kappa];
@@ -428,6 +432,60 @@ fn distance_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
     dist
 }
 
+/// The widest way from each cell to `goal`'s (8-connected, no corner cutting, over cells
+/// whose clearance reaches `d`): the largest room r such that a way exists on which every
+/// cell has at least r (the map's distance transform at the cell centers); 0 where no way is.
+fn bottleneck_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
+    let mut wide = vec![0.0f64; map.nx * map.ny];
+    let Some(gc) = map.cell_of(goal) else {
+        return wide;
+    };
+    let passable = |c: (usize, usize)| map.cell_clearance(c) >= d && map.on_map(map.cell_center(c));
+    let room = |c: (usize, usize)| map.room(map.cell_center(c));
+    // `Open` is a min-heap on f: the widest cell first is the most negative.
+    let mut heap = BinaryHeap::new();
+    let gi = map.index(gc);
+    wide[gi] = room(gc);
+    heap.push(Open {
+        f: -wide[gi],
+        node: gi as u32,
+    });
+    while let Some(Open { f, node }) = heap.pop() {
+        let idx = node as usize;
+        if -f < wide[idx] {
+            continue;
+        }
+        let (i, j) = (idx % map.nx, idx / map.nx);
+        for (di, dj) in NEIGHBORS {
+            let (ni, nj) = (i as i64 + di, j as i64 + dj);
+            if ni < 0 || nj < 0 || ni >= map.nx as i64 || nj >= map.ny as i64 {
+                continue;
+            }
+            let nc = (ni as usize, nj as usize);
+            if !passable(nc) {
+                continue;
+            }
+            if di != 0
+                && dj != 0
+                && (!passable(((i as i64 + di) as usize, j))
+                    || !passable((i, (j as i64 + dj) as usize)))
+            {
+                continue;
+            }
+            let ni = map.index(nc);
+            let w = wide[idx].min(room(nc));
+            if w > wide[ni] {
+                wide[ni] = w;
+                heap.push(Open {
+                    f: -w,
+                    node: ni as u32,
+                });
+            }
+        }
+    }
+    wide
+}
+
 /// The eight grid moves.
 pub const NEIGHBORS: [(i64, i64); 8] = [
     (1, 0),
@@ -443,7 +501,45 @@ pub const NEIGHBORS: [(i64, i64); 8] = [
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::{Circle, MapSpec};
+    use crate::scenario::{Circle, MapSpec, RectObstacle};
+
+    #[test]
+    fn the_bottleneck_is_the_gap_every_way_must_pass_and_the_room_where_none_must() {
+        // A wall across the map at y = 10 with a 2 m gap: the only way from south to north.
+        let spec = MapSpec {
+            width: 20.0,
+            height: 20.0,
+            resolution: 0.25,
+            circles: vec![],
+            rects: vec![
+                RectObstacle {
+                    min: [0.0, 9.5],
+                    max: [9.0, 10.5],
+                },
+                RectObstacle {
+                    min: [11.0, 9.5],
+                    max: [20.0, 10.5],
+                },
+            ],
+        };
+        let map = GridMap::new(&spec, 0.2);
+        let goal = Vec2::new(10.0, 17.0);
+        let wide = bottleneck_field(&map, goal, 0.2);
+        let at = |x: f64, y: f64| wide[map.index(map.cell_of(Vec2::new(x, y)).unwrap())];
+        let gap = map.room(Vec2::new(10.0, 10.0));
+        assert!((0.5..=1.25).contains(&gap), "gap room {gap}");
+        // South of the wall every way goes through the gap.
+        for (x, y) in [(10.0, 3.0), (2.0, 2.0), (18.0, 6.0)] {
+            assert!(
+                (at(x, y) - gap).abs() <= map.resolution,
+                "({x}, {y}): {}",
+                at(x, y)
+            );
+        }
+        // North of it the way to the goal is as wide as the cell itself allows, at most.
+        let north = at(10.0, 14.0);
+        assert!(north > gap + 1.0 && north <= map.room(Vec2::new(10.0, 14.0)) + 1e-9);
+    }
 
     #[test]
     fn dubins_heading_convention_is_counterclockwise_from_x() {
