@@ -396,28 +396,8 @@ fn distance_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
         if f > dist[idx] {
             continue;
         }
-        let (i, j) = (idx % map.nx, idx / map.nx);
-        for (di, dj) in NEIGHBORS {
-            let (ni, nj) = (i as i64 + di, j as i64 + dj);
-            if ni < 0 || nj < 0 || ni >= map.nx as i64 || nj >= map.ny as i64 {
-                continue;
-            }
-            let nc = (ni as usize, nj as usize);
-            if !passable(nc) {
-                continue;
-            }
-            if di != 0
-                && dj != 0
-                && (!passable(((i as i64 + di) as usize, j))
-                    || !passable((i, (j as i64 + dj) as usize)))
-            {
-                continue;
-            }
-            let step = if di != 0 && dj != 0 {
-                res * 2f64.sqrt()
-            } else {
-                res
-            };
+        for (nc, diagonal) in moves(map, idx, &passable) {
+            let step = if diagonal { res * 2f64.sqrt() } else { res };
             let ni = map.index(nc);
             let nd = f + step;
             if nd < dist[ni] {
@@ -455,23 +435,7 @@ fn bottleneck_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
         if -f < wide[idx] {
             continue;
         }
-        let (i, j) = (idx % map.nx, idx / map.nx);
-        for (di, dj) in NEIGHBORS {
-            let (ni, nj) = (i as i64 + di, j as i64 + dj);
-            if ni < 0 || nj < 0 || ni >= map.nx as i64 || nj >= map.ny as i64 {
-                continue;
-            }
-            let nc = (ni as usize, nj as usize);
-            if !passable(nc) {
-                continue;
-            }
-            if di != 0
-                && dj != 0
-                && (!passable(((i as i64 + di) as usize, j))
-                    || !passable((i, (j as i64 + dj) as usize)))
-            {
-                continue;
-            }
+        for (nc, _) in moves(map, idx, &passable) {
             let ni = map.index(nc);
             let w = wide[idx].min(room(nc));
             if w > wide[ni] {
@@ -484,6 +448,28 @@ fn bottleneck_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
         }
     }
     wide
+}
+
+/// The passable 8-neighbours of cell `idx` (diagonals only where both cells they pass
+/// between are passable: no corner cutting), and whether each move is diagonal.
+fn moves<'a>(
+    map: &'a GridMap,
+    idx: usize,
+    passable: &'a impl Fn((usize, usize)) -> bool,
+) -> impl Iterator<Item = ((usize, usize), bool)> + 'a {
+    let (i, j) = ((idx % map.nx) as i64, (idx / map.nx) as i64);
+    let inside = |x: i64, y: i64| {
+        (x >= 0 && y >= 0 && x < map.nx as i64 && y < map.ny as i64)
+            .then_some((x as usize, y as usize))
+    };
+    NEIGHBORS.into_iter().filter_map(move |(di, dj)| {
+        let nc = inside(i + di, j + dj).filter(|&c| passable(c))?;
+        let diagonal = di != 0 && dj != 0;
+        let cut = diagonal
+            && !(inside(i + di, j).is_some_and(passable)
+                && inside(i, j + dj).is_some_and(passable));
+        (!cut).then_some((nc, diagonal))
+    })
 }
 
 /// The eight grid moves.
