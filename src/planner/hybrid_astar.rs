@@ -382,7 +382,6 @@ fn distance_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
     let Some(gc) = map.cell_of(goal) else {
         return dist;
     };
-    let passable = |c: (usize, usize)| map.cell_clearance(c) >= d && map.on_map(map.cell_center(c));
     let mut heap = BinaryHeap::new();
     let gi = map.index(gc);
     dist[gi] = (map.cell_center(gc) - goal).norm();
@@ -396,7 +395,7 @@ fn distance_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
         if f > dist[idx] {
             continue;
         }
-        for (nc, diagonal) in moves(map, idx, &passable) {
+        for (nc, diagonal) in moves(map, idx, d) {
             let step = if diagonal { res * 2f64.sqrt() } else { res };
             let ni = map.index(nc);
             let nd = f + step;
@@ -420,7 +419,6 @@ fn bottleneck_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
     let Some(gc) = map.cell_of(goal) else {
         return wide;
     };
-    let passable = |c: (usize, usize)| map.cell_clearance(c) >= d && map.on_map(map.cell_center(c));
     let room = |c: (usize, usize)| map.room(map.cell_center(c));
     // `Open` is a min-heap on f: the widest cell first is the most negative.
     let mut heap = BinaryHeap::new();
@@ -435,7 +433,7 @@ fn bottleneck_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
         if -f < wide[idx] {
             continue;
         }
-        for (nc, _) in moves(map, idx, &passable) {
+        for (nc, _) in moves(map, idx, d) {
             let ni = map.index(nc);
             let w = wide[idx].min(room(nc));
             if w > wide[ni] {
@@ -450,24 +448,19 @@ fn bottleneck_field(map: &GridMap, goal: Vec2, d: f64) -> Vec<f64> {
     wide
 }
 
-/// The passable 8-neighbours of cell `idx` (diagonals only where both cells they pass
-/// between are passable: no corner cutting), and whether each move is diagonal.
-fn moves<'a>(
-    map: &'a GridMap,
-    idx: usize,
-    passable: &'a impl Fn((usize, usize)) -> bool,
-) -> impl Iterator<Item = ((usize, usize), bool)> + 'a {
+/// The 8-neighbours of cell `idx` whose clearance reaches `d` (diagonals only where both
+/// cells they pass between do too: no corner cutting), and whether each move is diagonal.
+fn moves(map: &GridMap, idx: usize, d: f64) -> impl Iterator<Item = ((usize, usize), bool)> + '_ {
     let (i, j) = ((idx % map.nx) as i64, (idx / map.nx) as i64);
-    let inside = |x: i64, y: i64| {
+    let passable = move |x: i64, y: i64| {
         (x >= 0 && y >= 0 && x < map.nx as i64 && y < map.ny as i64)
             .then_some((x as usize, y as usize))
+            .filter(|&c| map.cell_clearance(c) >= d && map.on_map(map.cell_center(c)))
     };
     NEIGHBORS.into_iter().filter_map(move |(di, dj)| {
-        let nc = inside(i + di, j + dj).filter(|&c| passable(c))?;
+        let nc = passable(i + di, j + dj)?;
         let diagonal = di != 0 && dj != 0;
-        let cut = diagonal
-            && !(inside(i + di, j).is_some_and(passable)
-                && inside(i, j + dj).is_some_and(passable));
+        let cut = diagonal && (passable(i + di, j).is_none() || passable(i, j + dj).is_none());
         (!cut).then_some((nc, diagonal))
     })
 }

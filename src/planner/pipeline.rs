@@ -322,7 +322,7 @@ const MARGIN_REPAIRS: usize = 2;
 /// the safe distance or R_safe because the curves stray more than the problem's flight
 /// margin allowed for, the optimization runs again with the margin raised to a quarter more
 /// than the largest deviation found, starting from the trajectories it had (on swarm16 the
-/// second pass then takes 4 rounds instead of 10).
+/// second pass took 4 rounds instead of 8 from the searched paths).
 pub fn flown_optimize(
     scenario: &Scenario,
     mut problem: FormationProblem,

@@ -158,19 +158,14 @@ pub(super) fn explain_infeasible(
         return fallback;
     }
     // How far each inequality row is violated by the phase-one states (without its slack).
-    let n_state = qp.layout.columns();
-    let mut row_violation = vec![0.0f64; qp.kinds.len()];
-    for (col, &xc) in s.solution.x.iter().enumerate().take(n_state) {
-        for idx in qp.a.colptr[col]..qp.a.colptr[col + 1] {
-            row_violation[qp.a.rowval[idx]] += qp.a.nzval[idx] * xc;
-        }
-    }
+    let states = &s.solution.x[..qp.layout.columns().min(s.solution.x.len())];
+    let room = qp.slacks(states);
     let mut best: Option<(usize, f64)> = None;
     for (r, kind) in qp.kinds.iter().enumerate() {
         if matches!(kind, RowKind::Slack) {
             continue;
         }
-        let v = row_violation[r] - qp.b[r];
+        let v = -room[r];
         if best.is_none_or(|(_, bv)| v > bv) {
             best = Some((r, v));
         }

@@ -131,11 +131,8 @@ pub(super) fn solve(
             } else {
                 ScpStatus::IterationCap
             };
-            let drones = problem
-                .drones
-                .iter()
-                .enumerate()
-                .map(|(i, _)| {
+            let drones = (0..n_uav)
+                .map(|i| {
                     finish(
                         problem,
                         i,
