@@ -19,7 +19,10 @@
 mod flight_support;
 mod hardware_support;
 
-use hardware_support::{free_port, motive, natnet_section, opener, rigid_body};
+use hardware_support::{
+    free_port, hardware_lab_text, install, motive, opener, parse_hardware_lab, planned_start,
+    rigid_body, run_world_with,
+};
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -27,11 +30,10 @@ use std::time::Duration;
 use crazyradio::Packet;
 use crazyradio::crtp::{Localization, SupervisorCommand, Uplink};
 use crazyradio::emulated::{EmulatedDongle, EmulatedFirmware};
-use crazyradio::link::RadioTarget;
 use crazyradio::packet::CrtpPort;
 use crazyradio::safelink;
-use crazyradio::sim_link::{SimConfig, SimRadio};
-use crazyradio::uri::{Dongle, RadioUri};
+use crazyradio::sim_link::SimRadio;
+use crazyradio::uri::RadioUri;
 use formation_gs::flight::{
     AssembledLab, EventKind, Flight, FlightMode, FlightReport, FlightState, LabConfig, LabEnv,
     LabError, Pace, assemble,
@@ -44,24 +46,11 @@ use mocap::source::PoseFeed;
 /// The lab of `config/lab.toml` (four drones on two dongles) with a usb radio, Motive at
 /// our loopback server, and a shorter vertical profile to keep CI fast.
 fn lab(command_port: u16, data_port: u16) -> LabConfig {
-    let config = LabConfig::from_toml_str(&lab_text(command_port, data_port), "test lab").unwrap();
-    assert_eq!(config.radio.kind.to_string(), "usb");
-    assert_eq!(config.mocap.kind(), "natnet");
-    config
+    parse_hardware_lab(&lab_text(command_port, data_port))
 }
 
 fn lab_text(command_port: u16, data_port: u16) -> String {
-    std::fs::read_to_string(flight_support::root().join("config/lab.toml"))
-        .unwrap()
-        .replace(
-            "kind = \"sim\"\nrate_hz = 100.0",
-            &natnet_section(command_port, data_port),
-        )
-        .replace("[radio]\n# \"sim\"", "[radio]\nkind = \"usb\"\n# \"sim\"")
-        .replace("\nkind = \"sim\"\n# Keep", "\n# Keep")
-        .replace("takeoff_duration_s = 2.5", "takeoff_duration_s = 1.5")
-        .replace("hover_s = 1.0", "hover_s = 0.5")
-        .replace("landing_duration_s = 2.5", "landing_duration_s = 1.5")
+    hardware_lab_text(command_port, data_port, &[])
         // Drone 4 a Crazyflie 2.1 Brushless: a live flight arms it through the supervisor.
         .replace(
             "body = \"cf4\"\n",
@@ -81,23 +70,7 @@ fn bench(plan: &Plan, config: &LabConfig) -> Bench {
     let mut drones = Vec::new();
     for d in &config.drones {
         let uri: RadioUri = d.uri.parse().unwrap();
-        let Dongle::Index(index) = uri.dongle else {
-            panic!("test labs name dongles by index")
-        };
-        let start = plan
-            .drones
-            .iter()
-            .find(|p| p.id == d.id)
-            .unwrap()
-            .trajectory[0]
-            .p;
-        let radio = match radios.iter().position(|(i, _)| *i == index) {
-            Some(i) => &mut radios[i].1,
-            None => {
-                radios.push((index, SimRadio::new(SimConfig::default())));
-                &mut radios.last_mut().unwrap().1
-            }
-        };
+        let start = planned_start(plan, d.id);
         let model = if d.id == 4 {
             CrazyflieModel::Cf21Brushless
         } else {
@@ -111,8 +84,7 @@ fn bench(plan: &Plan, config: &LabConfig) -> Bench {
             [start[0] + 0.03, start[1] - 0.02, 0.0],
         );
         cf.seed = 100 + u64::from(d.id);
-        let at = RadioTarget::new(uri.channel, uri.rate, uri.address);
-        drones.push((d.id, SimCrazyflie::install(radio, at, cf)));
+        drones.push((d.id, install(&mut radios, &uri, cf)));
     }
     // Dongle 0 a PA on the development firmware Crazyswarm flashes, dongle 1 a Crazyradio
     // 2.0: both broadcast.
@@ -150,39 +122,25 @@ fn run_world(
     swap: Option<(u32, u32)>,
     still: Arc<Mutex<Stillness>>,
 ) -> tokio::task::JoinHandle<()> {
-    tokio::spawn(async move {
-        let start = tokio::time::Instant::now();
-        let mut tick = tokio::time::interval(Duration::from_millis(10));
-        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        loop {
-            tick.tick().await;
-            let t = start.elapsed();
-            let bodies = drones
-                .iter()
-                .map(|(id, drone)| {
-                    drone.advance_to(t);
-                    let pose = drone.true_pose();
-                    let status = drone.status();
-                    {
-                        let mut s = still.lock().unwrap();
-                        s.max_z = s.max_z.max(pose.position.z);
-                        s.max_motor = status.motors.iter().copied().fold(s.max_motor, f64::max);
-                        s.armed |= status.armed && drone.config().model.requires_arming();
-                        s.flying |= matches!(
-                            status.supervisor,
-                            SupervisorState::Flying | SupervisorState::WarningLevelOut
-                        );
-                    }
-                    let name = match swap {
-                        Some((a, b)) if *id == a => b,
-                        Some((a, b)) if *id == b => a,
-                        _ => *id,
-                    };
-                    rigid_body(name, drone)
-                })
-                .collect();
-            feed.publish(bodies);
+    run_world_with(drones, Arc::new(Mutex::new(feed)), move |id, drone| {
+        let pose = drone.true_pose();
+        let status = drone.status();
+        {
+            let mut s = still.lock().unwrap();
+            s.max_z = s.max_z.max(pose.position.z);
+            s.max_motor = status.motors.iter().copied().fold(s.max_motor, f64::max);
+            s.armed |= status.armed && drone.config().model.requires_arming();
+            s.flying |= matches!(
+                status.supervisor,
+                SupervisorState::Flying | SupervisorState::WarningLevelOut
+            );
         }
+        let name = match swap {
+            Some((a, b)) if id == a => b,
+            Some((a, b)) if id == b => a,
+            _ => id,
+        };
+        rigid_body(name, drone)
     })
 }
 

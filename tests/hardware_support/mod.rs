@@ -40,6 +40,11 @@ pub fn natnet_section(command_port: u16, data_port: u16) -> String {
 /// The lab of `config/lab.toml` (four drones on two dongles) with a usb radio, Motive at
 /// our loopback server, the given stand-ins, and a shorter vertical profile to keep CI fast.
 pub fn hardware_lab(command_port: u16, data_port: u16, stand_ins: &[u32]) -> LabConfig {
+    parse_hardware_lab(&hardware_lab_text(command_port, data_port, stand_ins))
+}
+
+/// [`hardware_lab`]'s TOML.
+pub fn hardware_lab_text(command_port: u16, data_port: u16, stand_ins: &[u32]) -> String {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut text = std::fs::read_to_string(root.join("config/lab.toml"))
         .unwrap()
@@ -58,7 +63,12 @@ pub fn hardware_lab(command_port: u16, data_port: u16, stand_ins: &[u32]) -> Lab
             &format!("body = \"cf{id}\"\nstand_in = true\n"),
         );
     }
-    let config = LabConfig::from_toml_str(&text, "test lab").unwrap();
+    text
+}
+
+/// A hardware lab's TOML, parsed and checked to be one (usb radio, NatNet mocap).
+pub fn parse_hardware_lab(text: &str) -> LabConfig {
+    let config = LabConfig::from_toml_str(text, "test lab").unwrap();
     assert_eq!(config.radio.kind.to_string(), "usb");
     assert_eq!(config.mocap.kind(), "natnet");
     config
@@ -77,35 +87,44 @@ pub fn room(plan: &Plan, config: &LabConfig, firmware: impl Fn(u32) -> EmulatedF
     let mut radios: Vec<(u32, SimRadio)> = Vec::new();
     let mut drones = Vec::new();
     for d in config.drones.iter().filter(|d| !d.stand_in) {
+        let start = planned_start(plan, d.id);
         let uri: RadioUri = d.uri.parse().unwrap();
-        let Dongle::Index(index) = uri.dongle else {
-            panic!("test labs name dongles by index")
-        };
-        let start = plan
-            .drones
-            .iter()
-            .find(|p| p.id == d.id)
-            .unwrap()
-            .trajectory[0]
-            .p;
-        if !radios.iter().any(|(i, _)| *i == index) {
-            radios.push((index, SimRadio::new(SimConfig::default())));
-        }
-        let radio = &mut radios.iter_mut().find(|(i, _)| *i == index).unwrap().1;
         let mut cf = SimCrazyflieConfig::new(
             CrazyflieModel::Cf21,
             uri.drone_id(),
             [start[0], start[1], 0.0],
         );
         cf.seed = u64::from(d.id);
-        let at = RadioTarget::new(uri.channel, uri.rate, uri.address);
-        drones.push((d.id, SimCrazyflie::install(radio, at, cf)));
+        drones.push((d.id, install(&mut radios, &uri, cf)));
     }
     let dongles = radios
         .into_iter()
         .map(|(i, radio)| (i, EmulatedDongle::new(firmware(i), radio)))
         .collect();
     Room { dongles, drones }
+}
+
+/// Where drone `id` starts in `plan`.
+pub fn planned_start(plan: &Plan, id: u32) -> [f64; 2] {
+    plan.drones.iter().find(|p| p.id == id).unwrap().trajectory[0].p
+}
+
+/// A simulated Crazyflie at `uri`, on the simulated air of its dongle index in `radios`
+/// (made on the first drone that names it).
+pub fn install(
+    radios: &mut Vec<(u32, SimRadio)>,
+    uri: &RadioUri,
+    cf: SimCrazyflieConfig,
+) -> SimCrazyflie {
+    let Dongle::Index(index) = uri.dongle else {
+        panic!("test labs name dongles by index")
+    };
+    if !radios.iter().any(|(i, _)| *i == index) {
+        radios.push((index, SimRadio::new(SimConfig::default())));
+    }
+    let radio = &mut radios.iter_mut().find(|(i, _)| *i == index).unwrap().1;
+    let at = RadioTarget::new(uri.channel, uri.rate, uri.address);
+    SimCrazyflie::install(radio, at, cf)
 }
 
 /// Motive on loopback: a unicast NatNet server streaming what the feed is given.
@@ -137,6 +156,16 @@ pub fn run_world_to(
     drones: Vec<(u32, SimCrazyflie)>,
     feed: Arc<Mutex<PoseFeed>>,
 ) -> tokio::task::JoinHandle<()> {
+    run_world_with(drones, feed, rigid_body)
+}
+
+/// The world loop itself: every 10 ms advances each drone to the wall clock and publishes
+/// what `body` makes of it (its rigid body, after whatever the test watches).
+pub fn run_world_with(
+    drones: Vec<(u32, SimCrazyflie)>,
+    feed: Arc<Mutex<PoseFeed>>,
+    mut body: impl FnMut(u32, &SimCrazyflie) -> RigidBodyPose + Send + 'static,
+) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         let start = tokio::time::Instant::now();
         let mut tick = tokio::time::interval(Duration::from_millis(10));
@@ -148,7 +177,7 @@ pub fn run_world_to(
                 .iter()
                 .map(|(id, drone)| {
                     drone.advance_to(t);
-                    rigid_body(*id, drone)
+                    body(*id, drone)
                 })
                 .collect();
             feed.lock().unwrap().publish(bodies);
