@@ -6,8 +6,8 @@
 //! against the exact obstacles.
 
 use formation_gs::planner;
+use formation_gs::planner::clearance::segment_clearance;
 use formation_gs::planner::geometry::{Vec2, segment_closest_to_origin, vec2};
-use formation_gs::planner::metrics::segment_clearance;
 use formation_gs::planner::reference::{FlightProfile, Reference};
 use formation_gs::scenario::Scenario;
 
