@@ -7,6 +7,7 @@ use crate::planner::corridor;
 use crate::planner::formation::FormationRef;
 use crate::planner::geometry::{CenterPose, Rect, Vec2};
 use crate::planner::map::GridMap;
+use crate::planner::parallel;
 use crate::planner::plan::{Aligned, PlanError};
 use crate::planner::realloc::{self, insert_evenly};
 use crate::scenario::PlannerParams;
@@ -88,18 +89,16 @@ pub fn densify(
 
     let mut round = 0;
     loop {
-        let mut corridors = Vec::with_capacity(paths.len());
-        for (i, path) in paths.iter().enumerate() {
+        let corridors = parallel::map(paths.len(), parallel::threads(0, paths.len()), |i| {
             let id = ids.get(i).copied().unwrap_or(i as u32 + 1);
-            let mut boxes = Vec::with_capacity(path.len());
-            for (k, c) in corridor::corridors(map, path, extent)
+            corridor::corridors(map, &paths[i], extent)
                 .into_iter()
                 .enumerate()
-            {
-                boxes.push(c.ok_or(PlanError::NoCorridor { id, k })?);
-            }
-            corridors.push(boxes);
-        }
+                .map(|(k, c)| c.ok_or(PlanError::NoCorridor { id, k }))
+                .collect::<Result<Vec<Rect>, PlanError>>()
+        })
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?;
         // Segments k (between k and k + 1) that some drone's corridor k does not hold.
         let mut gaps: Vec<usize> = paths
             .iter()
