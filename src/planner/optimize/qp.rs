@@ -181,6 +181,22 @@ impl Qp {
         s
     }
 
+    /// The objective ½xᵀPx + cᵀx + constant at `x` (columns past its end read as 0).
+    pub(super) fn objective(&self, x: &[f64]) -> f64 {
+        let at = |c: usize| x.get(c).copied().unwrap_or(0.0);
+        let mut value = self.constant;
+        for col in 0..self.p.n {
+            value += self.c[col] * at(col);
+            for idx in self.p.colptr[col]..self.p.colptr[col + 1] {
+                // Upper triangle: an off-diagonal entry stands for two.
+                let row = self.p.rowval[idx];
+                let w = if row == col { 0.5 } else { 1.0 };
+                value += w * self.p.nzval[idx] * at(row) * at(col);
+            }
+        }
+        value
+    }
+
     /// The same QP with only the rows `keep` marks (the columns and the cost unchanged).
     pub(super) fn with_rows(&self, keep: &[bool]) -> Qp {
         let mut index = vec![usize::MAX; self.b.len()];
@@ -222,7 +238,7 @@ impl Qp {
 /// Sorted sparse triplets → CSC, summing duplicates and keeping explicit zeros (so the
 /// pattern depends only on the problem's structure, which lets clarabel update in place).
 fn csc(nrows: usize, ncols: usize, mut t: Vec<(usize, usize, f64)>) -> CscMatrix<f64> {
-    t.sort_by_key(|&(r, c, _)| (c, r));
+    t.sort_unstable_by_key(|&(r, c, _)| (c, r));
     let mut colptr = vec![0usize; ncols + 1];
     let mut rowval = Vec::with_capacity(t.len());
     let mut nzval: Vec<f64> = Vec::with_capacity(t.len());
@@ -254,9 +270,36 @@ struct Inequalities {
     row: usize,
     /// The next slack column's index.
     slack_col: usize,
+    /// The first slack column.
+    slack_from: usize,
 }
 
 impl Inequalities {
+    /// Rows from `row` on, slack columns from `slack_col` on, room for about `samples`.
+    fn new(row: usize, slack_col: usize, samples: usize) -> Self {
+        Self {
+            at: Vec::with_capacity(12 * samples),
+            b: Vec::with_capacity(8 * samples),
+            kinds: Vec::with_capacity(8 * samples),
+            row,
+            slack_col,
+            slack_from: slack_col,
+        }
+    }
+
+    /// The rows pushed, with a row σ ≥ 0 for each slack column, as a matrix over the state
+    /// and slack columns (its row indices as pushed: a block that continues another one
+    /// has that one's rows empty), their right-hand sides and kinds.
+    fn with_slack_rows(mut self) -> (CscMatrix<f64>, Vec<f64>, Vec<RowKind>) {
+        for s in self.slack_from..self.slack_col {
+            self.at.push((self.row, s, -1.0));
+            self.b.push(0.0);
+            self.kinds.push(RowKind::Slack);
+            self.row += 1;
+        }
+        (csc(self.row, self.slack_col, self.at), self.b, self.kinds)
+    }
+
     /// Adds the row e(x) ≤ rhs (with its own slack column if `slack`). A row on fixed
     /// samples alone is left out when it holds, and kept (empty) when it does not, so the
     /// solver reports the infeasibility and phase one names it.
@@ -297,20 +340,68 @@ impl UavData<'_> {
     /// Builds the QP for the given half-planes; with `phase_one`, every inequality gets a
     /// slack and only the slacks are minimized (used to explain infeasibility).
     pub fn build(&self, planes: &[HalfPlane], phase_one: bool) -> Qp {
-        let p = self.problem;
-        let layout = Layout::new(p, self.i);
-        let last = self.samples() - 1;
+        if !phase_one {
+            return self.fixed().with_round(self, planes);
+        }
+        let layout = Layout::new(self.problem, self.i);
         let n_state = layout.columns();
+        let mut ineq = Inequalities::new(0, n_state, self.samples() + planes.len());
+        self.bound_rows(&layout, &mut ineq, true);
+        plane_rows(&layout, planes, &mut ineq);
+        let (a, b, kinds) = ineq.with_slack_rows();
+        let ncols = a.n;
+        let mut c = vec![0.0; ncols];
+        c[n_state..].iter_mut().for_each(|x| *x = 1.0);
+        Qp {
+            p: csc(ncols, ncols, pattern_only(n_state, ncols)),
+            c,
+            a,
+            b,
+            cones: vec![NonnegativeConeT(kinds.len())],
+            kinds,
+            constant: 0.0,
+            layout,
+        }
+    }
 
-        // Inequalities (Ax ≤ b). In phase one each gets its own slack column; separation
-        // half-planes always carry one (elastic SCP).
-        let mut ineq = Inequalities {
-            at: Vec::with_capacity(12 * last + 3 * planes.len()),
-            b: Vec::with_capacity(8 * last + 2 * planes.len()),
-            kinds: Vec::new(),
-            row: 0,
-            slack_col: n_state,
-        };
+    /// What stays the same from round to round while the boxes do: P (the smoothness and
+    /// the formation terms' quadratic part, the gain being fixed), the smoothness's linear
+    /// part, and the acceleration and corridor rows. Building these dominated a round's
+    /// setup (2.7 ms a QP on swarm16, against 1.3 ms for clarabel's setup).
+    pub fn fixed(&self) -> FixedQp {
+        let layout = Layout::new(self.problem, self.i);
+        let n_state = layout.columns();
+        let mut ineq = Inequalities::new(0, n_state, self.samples());
+        self.bound_rows(&layout, &mut ineq, false);
+        let rows = ineq.row;
+        let a = csc(rows, n_state, ineq.at);
+        let mut smooth = Cost::new(n_state);
+        self.add_smoothness(&layout, &mut smooth);
+        // The formation terms' P part does not depend on the targets.
+        let mut quadratic = Cost::new(n_state);
+        self.add_formation(
+            &layout,
+            &vec![Vec2::zeros(); self.samples()],
+            &mut quadratic,
+        );
+        let mut pt = smooth.pt;
+        pt.append(&mut quadratic.pt);
+        pt.extend(pattern_only(n_state, n_state));
+        FixedQp {
+            p: csc(n_state, n_state, pt),
+            a,
+            b: ineq.b,
+            kinds: ineq.kinds,
+            c: smooth.c,
+            constant: smooth.constant,
+            layout,
+        }
+    }
+
+    /// The acceleration box (13d) and the sample boxes (13e) as rows.
+    fn bound_rows(&self, layout: &Layout, ineq: &mut Inequalities, phase_one: bool) {
+        let p = self.problem;
+        let last = self.samples() - 1;
         let a_lim = p.a_max - MARGIN_ACCEL;
         for k in 0..last {
             for d in 0..2 {
@@ -330,67 +421,12 @@ impl UavData<'_> {
                 ineq.push(&q.scaled(-1.0), rhs, kind, phase_one);
             }
         }
-        for h in planes {
-            // n·(q_i − o) ≥ d  ⇔  −n·q_i − σ ≤ −d − n·o
-            let e = Affine::sum(&[(-h.n.x, &layout.q(h.k, 0)), (-h.n.y, &layout.q(h.k, 1))]);
-            let rhs = -(h.distance + MARGIN_DISTANCE) - h.n.dot(&h.other);
-            ineq.push(&e, rhs, RowKind::Separation { j: h.j, k: h.k }, true);
-        }
-        let Inequalities {
-            mut at,
-            mut b,
-            mut kinds,
-            mut row,
-            slack_col,
-        } = ineq;
-        let n_slack = slack_col - n_state;
-        for s in 0..n_slack {
-            at.push((row, n_state + s, -1.0));
-            b.push(0.0);
-            kinds.push(RowKind::Slack);
-            row += 1;
-        }
-        let ncols = n_state + n_slack;
-
-        let mut cost = Cost {
-            pt: Vec::with_capacity(12 * last + n_state),
-            c: vec![0.0; ncols],
-            constant: 0.0,
-        };
-        if phase_one {
-            cost.c[n_state..].iter_mut().for_each(|x| *x = 1.0);
-        } else {
-            self.add_objective(&layout, &mut cost);
-            // Exact L1 penalty on separation slacks: far above any multiplier the
-            // formation and smoothness terms can produce.
-            let w = &p.weights;
-            let rho = 1e3 * (1.0 + w.q * self.gain * self.gain + w.p * (w.beta1 + w.beta2));
-            cost.c[n_state..].iter_mut().for_each(|x| *x = rho);
-        }
-        // Keep the P pattern independent of the weights' values (and never empty).
-        for col in 0..n_state.max(ncols.min(1)) {
-            cost.pt.push((col, col, 0.0));
-        }
-
-        Qp {
-            p: csc(ncols, ncols, cost.pt),
-            c: cost.c,
-            a: csc(row, ncols, at),
-            b,
-            cones: vec![NonnegativeConeT(row)],
-            kinds,
-            constant: cost.constant,
-            layout,
-        }
     }
 
-    /// The objective (13a) in the free positions: the smoothness (10) and the formation
-    /// terms (11–12), each a weighted square of an affine function.
-    fn add_objective(&self, layout: &Layout, cost: &mut Cost) {
+    /// The smoothness term (10): s^k = β1 (v^(k+1) − v^k) + β2 (a^(k+1) − a^k), k = 1..L−1.
+    fn add_smoothness(&self, layout: &Layout, cost: &mut Cost) {
         let w = &self.problem.weights;
-        let last = self.samples() - 1;
-        // Smoothness (10): s^k = β1 (v^(k+1) − v^k) + β2 (a^(k+1) − a^k), k = 1..L−1.
-        for k in 1..last {
+        for k in 1..self.samples() - 1 {
             for d in 0..2 {
                 let s = Affine::sum(&[
                     (w.beta1, &layout.v(k + 1, d)),
@@ -401,18 +437,122 @@ impl UavData<'_> {
                 cost.add_square(w.p, &s);
             }
         }
-        // Formation (11–12), k = 1..L: q‖c_k − g q^k‖².
-        for k in 1..=last {
+    }
+
+    /// The formation terms (11–12), k = 1..L: q‖c_k − g q^k‖² for targets c_k.
+    fn add_formation(&self, layout: &Layout, targets: &[Vec2], cost: &mut Cost) {
+        let w = &self.problem.weights;
+        for (k, target) in targets.iter().enumerate().take(self.samples()).skip(1) {
             for d in 0..2 {
-                let e = Affine::sum(&[(self.gain, &layout.q(k, d))]);
-                let e = Affine {
-                    constant: e.constant - self.targets[k][d],
-                    ..e
-                };
+                let mut e = layout.q(k, d).scaled(self.gain);
+                e.constant -= target[d];
                 cost.add_square(w.q, &e);
             }
         }
     }
+}
+
+/// A UAV's QP without its separation rows and formation targets ([`UavData::fixed`]).
+pub(super) struct FixedQp {
+    /// P's upper triangle over the state columns.
+    p: CscMatrix<f64>,
+    /// The acceleration and corridor rows over the state columns.
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    kinds: Vec<RowKind>,
+    /// The smoothness term's linear part and constant.
+    c: Vec<f64>,
+    constant: f64,
+    layout: Layout,
+}
+
+impl FixedQp {
+    /// The whole QP of a round: `data`'s formation targets and the half-planes `planes`,
+    /// each separation row with its own slack column (elastic SCP).
+    pub fn with_round(&self, data: &UavData, planes: &[HalfPlane]) -> Qp {
+        let n_state = self.layout.columns();
+        let mut ineq = Inequalities::new(self.a.m, n_state, planes.len());
+        plane_rows(&self.layout, planes, &mut ineq);
+        let n_slack = ineq.slack_col - n_state;
+        let ncols = n_state + n_slack;
+        let mut cost = Cost {
+            pt: Vec::new(),
+            c: self.c.clone(),
+            constant: self.constant,
+        };
+        cost.c.resize(ncols, 0.0);
+        data.add_formation(&self.layout, &data.targets, &mut cost);
+        // Exact L1 penalty on separation slacks: far above any multiplier the formation and
+        // smoothness terms can produce.
+        let w = &data.problem.weights;
+        let rho = 1e3 * (1.0 + w.q * data.gain * data.gain + w.p * (w.beta1 + w.beta2));
+        cost.c[n_state..].iter_mut().for_each(|x| *x = rho);
+        let (extra, b_extra, kinds_extra) = ineq.with_slack_rows();
+        let a = stack(&self.a, &extra, ncols);
+        let mut b = self.b.clone();
+        b.extend(b_extra);
+        let mut kinds = self.kinds.clone();
+        kinds.extend(kinds_extra);
+        Qp {
+            p: widened(&self.p, ncols),
+            c: cost.c,
+            a,
+            cones: vec![NonnegativeConeT(b.len())],
+            b,
+            kinds,
+            constant: cost.constant,
+            layout: self.layout,
+        }
+    }
+}
+
+/// Each separation half-plane n·(q_i^k − o) ≥ d as a row with its slack:
+/// −n·q_i − σ ≤ −d − n·o.
+fn plane_rows(layout: &Layout, planes: &[HalfPlane], ineq: &mut Inequalities) {
+    for h in planes {
+        let e = Affine::sum(&[(-h.n.x, &layout.q(h.k, 0)), (-h.n.y, &layout.q(h.k, 1))]);
+        let rhs = -(h.distance + MARGIN_DISTANCE) - h.n.dot(&h.other);
+        ineq.push(&e, rhs, RowKind::Separation { j: h.j, k: h.k }, true);
+    }
+}
+
+/// Explicit zeros on P's diagonal for the state columns, so its pattern depends only on the
+/// problem's structure, not on the weights' values (and is never empty).
+fn pattern_only(n_state: usize, ncols: usize) -> Vec<(usize, usize, f64)> {
+    (0..n_state.max(ncols.min(1)))
+        .map(|c| (c, c, 0.0))
+        .collect()
+}
+
+/// The square `p` with empty columns (and rows) added up to `n`; never without an entry,
+/// even when it had none (see [`pattern_only`]).
+fn widened(p: &CscMatrix<f64>, n: usize) -> CscMatrix<f64> {
+    if p.nnz() == 0 {
+        return csc(n, n, pattern_only(0, n));
+    }
+    let mut colptr = p.colptr.clone();
+    colptr.resize(n + 1, p.nnz());
+    CscMatrix::new(n, n, colptr, p.rowval.clone(), p.nzval.clone())
+}
+
+/// `top` with the rows of `bottom` (whose row indices continue `top`'s) below it, widened to
+/// `ncols` columns: column by column, so nothing is sorted again.
+fn stack(top: &CscMatrix<f64>, bottom: &CscMatrix<f64>, ncols: usize) -> CscMatrix<f64> {
+    let mut colptr = Vec::with_capacity(ncols + 1);
+    let mut rowval = Vec::with_capacity(top.nnz() + bottom.nnz());
+    let mut nzval = Vec::with_capacity(top.nnz() + bottom.nnz());
+    colptr.push(0);
+    for col in 0..ncols {
+        for m in [top, bottom] {
+            if col < m.n {
+                let range = m.colptr[col]..m.colptr[col + 1];
+                rowval.extend_from_slice(&m.rowval[range.clone()]);
+                nzval.extend_from_slice(&m.nzval[range]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(bottom.m, ncols, colptr, rowval, nzval)
 }
 
 /// The cost under construction: P's upper-triangle triplets, c and the constant.
@@ -423,6 +563,14 @@ struct Cost {
 }
 
 impl Cost {
+    fn new(ncols: usize) -> Self {
+        Self {
+            pt: Vec::new(),
+            c: vec![0.0; ncols],
+            constant: 0.0,
+        }
+    }
+
     /// Adds w·e(x)² = ½xᵀ(2w eₓeₓᵀ)x + 2w e₀ eₓᵀx + w e₀².
     fn add_square(&mut self, w: f64, e: &Affine) {
         for &(ci, vi) in &e.terms {
