@@ -122,6 +122,7 @@ fn open_field(samples: usize) -> FormationProblem {
         start_heading: headings.0,
         center,
         drones,
+        obstacles: None,
     }
 }
 

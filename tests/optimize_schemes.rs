@@ -9,7 +9,9 @@
 //! measured fails; the 2 % goal stays open.
 
 use formation_gs::planner;
-use formation_gs::planner::optimize::{OptimizeSettings, Scheme, objective, optimize};
+use formation_gs::planner::optimize::{
+    FormationProblem, OptimizeSettings, Scheme, objective, optimize,
+};
 use formation_gs::planner::pipeline::problem_for;
 use formation_gs::planner::trajectory::TrajectorySample;
 use formation_gs::scenario::Scenario;
@@ -65,7 +67,10 @@ proptest! {
         let scenario = Scenario::from_toml_str(&scenario(&circles), "random").unwrap();
         // Maps the search cannot cross say nothing about the optimizer.
         let Ok(result) = planner::search(&scenario) else { return Ok(()) };
-        let problem = problem_for(&scenario, &result.aligned);
+        // Both schemes plan for the same flight margin: with the map, the simultaneous
+        // rounds would raise it where the flown curves need more (the ordered scheme leaves
+        // that to the pipeline's second pass), and the objectives would not compare.
+        let problem = FormationProblem { obstacles: None, ..problem_for(&scenario, &result.aligned) };
         let run = |scheme| {
             optimize(&problem, &OptimizeSettings { scheme, ..OptimizeSettings::default() })
         };

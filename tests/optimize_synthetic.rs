@@ -68,6 +68,7 @@ fn straight_problem(
         start_heading: headings.0,
         center,
         drones,
+        obstacles: None,
     }
 }
 

@@ -6,14 +6,17 @@
 //!
 //! # Layout
 //! - [`pipeline`]: the stages top to bottom — [`plan`] a scenario, or only [`search`].
-//! - [`plan`]: the plan's data and errors; [`metrics`]: what it is judged by.
+//! - [`plan`]: the plan's data and errors; [`metrics`]: what it is judged by (with
+//!   [`clearance`], segments' distances to obstacles).
 //! - [`map`] (with its [`distance`] transform), [`hybrid_astar`], [`swarm_astar`], [`cohesion`], [`realloc`], [`corridor`]:
 //!   the search half; [`formation`] and [`align`]: its hand-over to the optimizer.
 //! - [`optimize`]: the QPs, the separation schemes and their diagnosis.
 //! - [`reference`]: the curve a drone flies through a trajectory's samples.
+//! - [`parallel`]: per-UAV work on worker threads.
 //! - [`svg`], [`figures`]: drawings.
 
 pub mod align;
+pub mod clearance;
 pub mod cohesion;
 pub mod corridor;
 pub mod distance;
@@ -24,6 +27,7 @@ pub mod hybrid_astar;
 pub mod map;
 pub mod metrics;
 pub mod optimize;
+pub mod parallel;
 pub mod pipeline;
 pub mod plan;
 pub mod realloc;

@@ -14,8 +14,9 @@ use crate::planner::hybrid_astar::{self, HybridParams};
 use crate::planner::map::GridMap;
 use crate::planner::metrics::{self, FlownBound, OptimizerReport, Trajectories};
 use crate::planner::optimize::{
-    self, DroneProblem, FormationProblem, OptimizeError, OptimizeSettings, Optimized,
+    self, DroneProblem, FormationProblem, Obstacles, OptimizeError, OptimizeSettings, Optimized,
 };
+use crate::planner::parallel;
 use crate::planner::plan::{Aligned, Plan, PlanError, SearchResult};
 use crate::planner::realloc;
 use crate::planner::reference::{FlightProfile, Reference};
@@ -164,22 +165,28 @@ pub fn swarm_paths(
         alpha1: scenario.planner.weights.alpha1,
         alpha2,
     };
-    let mut scratch = Scratch::default();
-    scenario
-        .drones
-        .iter()
-        .map(|d| {
+    let drones = &scenario.drones;
+    // One scratch per worker: what it caches (moves, nearest center point) is shared by the
+    // drones that worker searches for.
+    parallel::map_with(
+        drones.len(),
+        parallel::threads(0, drones.len()),
+        Scratch::default,
+        |scratch, i| {
+            let d = &drones[i];
             swarm_astar::swarm_astar(
                 map,
                 Vec2::new(d.start[0], d.start[1]),
                 Vec2::new(d.goal[0], d.goal[1]),
                 &reference,
                 weights,
-                &mut scratch,
+                scratch,
             )
             .ok_or(PlanError::Unreachable { id: d.id })
-        })
-        .collect()
+        },
+    )
+    .into_iter()
+    .collect()
 }
 
 /// Plans a validated scenario: [`search`], then [`plan_from`].
@@ -221,6 +228,10 @@ pub struct StageOutput {
 pub fn problem_for(scenario: &Scenario, aligned: &Aligned) -> FormationProblem {
     let params = &scenario.planner;
     FormationProblem {
+        obstacles: Some(Obstacles {
+            map: scenario.map.clone(),
+            safe_distance: params.safe_distance,
+        }),
         dt: params.dt,
         a_max: params.a_max,
         r_safe: params.r_safe,
@@ -310,7 +321,10 @@ pub fn optimize_stage(
 /// [`crate::planner::reference::CubicSpline::deviation_bounds`]), and where the planned
 /// accelerations vary smoothly — what the smoothness cost (10) asks for — the spline's second
 /// derivative is the planned acceleration, at most a_max per axis: √2 · a_max Δt² / 8 for
-/// both axes. [`flown_optimize`] checks the actual bound and plans again if it is larger.
+/// both axes. Where the planned accelerations jump (on swarm16 the spline's second
+/// derivative reaches 2.3 a_max) the curves stray further: the simultaneous rounds raise
+/// the margin when that costs clearance or separation, and [`flown_optimize`] checks the
+/// result.
 pub fn first_flight_margin(a_max: f64, dt: f64) -> f64 {
     std::f64::consts::SQRT_2 * a_max * dt * dt / 8.0
 }
@@ -318,11 +332,14 @@ pub fn first_flight_margin(a_max: f64, dt: f64) -> f64 {
 /// How many times [`flown_optimize`] plans again with a larger flight margin.
 const MARGIN_REPAIRS: usize = 2;
 
-/// Optimizes `problem` and proves what the flown curves keep: if the bound falls short of
-/// the safe distance or R_safe because the curves stray more than the problem's flight
-/// margin allowed for, the optimization runs again with the margin raised to a quarter more
-/// than the largest deviation found, starting from the trajectories it had (on swarm16 the
-/// second pass took 4 rounds instead of 8 from the searched paths).
+/// Optimizes `problem` and proves what the flown curves keep. The simultaneous rounds
+/// already raise the margin where the curves would stray past it into an obstacle or
+/// another UAV's curve; for what they leave short (the ordered scheme, or a round cap),
+/// if the bound falls short of the safe distance or R_safe because the curves stray more
+/// than the margin planned for, the optimization runs again with the margin raised to a
+/// quarter more than the largest deviation found, starting from the trajectories it had.
+/// (Before the rounds raised it, swarm16 planned twice: 6 rounds, then 3 more with the
+/// margin 21 → 46 mm; now 7 rounds in one pass.)
 pub fn flown_optimize(
     scenario: &Scenario,
     mut problem: FormationProblem,
@@ -346,15 +363,11 @@ pub fn flown_optimize(
                     .map_err(|e| OptimizeError::Input(format!("UAV {}: {e}", d.id)))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let bound = metrics::flown_bound(
-            &trajectories,
-            &deviations,
-            &scenario.map,
-            problem.flight_margin,
-        );
+        let margin = optimized.flight_margin;
+        let bound = metrics::flown_bound(&trajectories, &deviations, &scenario.map, margin);
         let kept =
             bound.min_clearance >= params.safe_distance && bound.min_separation >= params.r_safe;
-        if kept || repairs == MARGIN_REPAIRS || bound.max_deviation <= problem.flight_margin {
+        if kept || repairs == MARGIN_REPAIRS || bound.max_deviation <= margin {
             return Ok((optimized, bound));
         }
         problem.flight_margin = 1.25 * bound.max_deviation;

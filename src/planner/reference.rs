@@ -15,6 +15,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::planner::geometry::Vec2;
 use crate::planner::trajectory::TrajectorySample;
 
 /// What a controller is asked to track: a point of the reference at one instant, in the
@@ -232,6 +233,30 @@ impl CubicSpline {
         let curvature = 2.0 * c + tau * 6.0 * d;
         (value, slope, curvature)
     }
+}
+
+/// [`Reference::deviation_bounds`] of a trajectory through planar `positions` sampled every
+/// `dt` from rest to rest, without building the reference: what the optimizer checks its
+/// flight margin against between rounds.
+pub fn deviation_bounds_of(positions: &[Vec2], dt: f64) -> Vec<f64> {
+    if positions.len() < 2 {
+        return Vec::new();
+    }
+    let t: Vec<f64> = (0..positions.len()).map(|k| k as f64 * dt).collect();
+    let axis = |d: usize| {
+        CubicSpline::clamped(
+            t.clone(),
+            positions.iter().map(|p| p[d]).collect(),
+            0.0,
+            0.0,
+        )
+        .deviation_bounds()
+    };
+    axis(0)
+        .into_iter()
+        .zip(axis(1))
+        .map(|(ex, ey)| ex.hypot(ey))
+        .collect()
 }
 
 /// Minimum-jerk blend 10τ³ − 15τ⁴ + 6τ⁵ from 0 to 1 over `duration`: value, rate, accel.

@@ -30,6 +30,7 @@
 //! violates a constraint.
 
 mod diagnose;
+mod flown;
 mod ordered;
 mod qp;
 mod separation;
@@ -42,7 +43,7 @@ pub use diagnose::{OptimizeError, Violation};
 use crate::planner::geometry::{CenterPose, Rect, Vec2, rotation};
 use crate::planner::trajectory::TrajectorySample;
 pub use crate::scenario::Scheme;
-use crate::scenario::Weights;
+use crate::scenario::{MapSpec, Weights};
 use qp::Layout;
 
 /// Safety margins added inside the solver so that the returned samples satisfy the bounds
@@ -74,6 +75,18 @@ pub struct FormationProblem {
     pub center: Vec<CenterPose>,
     /// The UAVs in formation order (the priority order of [`Scheme::Ordered`]).
     pub drones: Vec<DroneProblem>,
+    /// The obstacles the flown curves must clear. With them, the simultaneous rounds check
+    /// what the flown curves keep and raise the flight margin where it falls short (see
+    /// [`Optimized::flight_margin`]); without them, the margin is planned for as given.
+    pub obstacles: Option<Obstacles>,
+}
+
+/// A map's obstacles and the clearance to keep from them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Obstacles {
+    pub map: MapSpec,
+    /// m.
+    pub safe_distance: f64,
 }
 
 /// One UAV's share of the problem.
@@ -165,6 +178,9 @@ pub struct Optimized {
     /// Rounds until the simultaneous scheme converged (for the ordered scheme: the largest
     /// number of QP solves of one UAV).
     pub rounds: u32,
+    /// The flight margin the trajectories were planned with: the problem's, or the larger
+    /// one the simultaneous rounds raised it to ([`FormationProblem::flight_margin`]).
+    pub flight_margin: f64,
 }
 
 impl FormationProblem {
@@ -194,6 +210,7 @@ pub fn optimize(
                 drones,
                 scheme: Scheme::Ordered,
                 rounds,
+                flight_margin: problem.flight_margin,
             })
         }
         Scheme::Simultaneous => simultaneous::solve(problem, settings, &boxes),

@@ -4,20 +4,29 @@
 //! ([`split_planes`](super::separation::split_planes)). A round's QPs are independent, so
 //! they run on scoped worker threads, one per core. Each QP is first solved without the
 //! bound rows that have room to spare at the UAV's previous trajectory, then checked
-//! against all of them ([`WATCH_ACCEL`]).
+//! against all of them ([`WATCH_ACCEL`]). A UAV whose inputs did not move keeps its
+//! trajectory when that satisfies its new QP ([`Round::idle`]).
+//!
+//! From round [`MARGIN_CHECKED_FROM`] on, when the problem names its obstacles, each round
+//! checks what the flown curves keep ([`uncovered_deviation`]) and, where a curve would
+//! stray past the flight margin into an obstacle or another UAV's curve, plans the next
+//! round with the margin raised; the rounds converge only with a margin that covers them.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 
 use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
 
 use super::diagnose::{OptimizeError, Violation, explain_infeasible};
-use super::qp::{Layout, Qp, RowKind, UavData, solver_settings, status_name};
+use super::flown::uncovered_deviation;
+use super::qp::{FixedQp, Layout, Qp, RowKind, UavData, solver_settings, status_name};
 use super::separation::{HalfPlane, split_planes, worst_pair};
 use super::{
     DAMPED_FROM, FormationProblem, OptimizeSettings, Optimized, Scheme, ScpStatus, finish,
-    formation_targets,
+    formation_targets, sample_boxes,
 };
 use crate::planner::geometry::{Rect, Vec2};
+use crate::planner::parallel;
 
 /// One UAV's QP solution in a round: the state vector, interior-point iterations and the
 /// objective's value.
@@ -30,23 +39,21 @@ type Solved = Result<(Vec<f64>, u32, f64), OptimizeError>;
 const OBJECTIVE_TOLERANCE: f64 = 1e-2;
 
 pub(super) fn solve(
-    problem: &FormationProblem,
+    given: &FormationProblem,
     settings: &OptimizeSettings,
-    boxes: &[Vec<Option<Rect>>],
+    given_boxes: &[Vec<Option<Rect>>],
 ) -> Result<Optimized, OptimizeError> {
+    // The problem and its sample boxes as the rounds have raised the flight margin.
+    let mut problem = Cow::Borrowed(given);
+    let mut boxes = Cow::Borrowed(given_boxes);
     let n_uav = problem.drones.len();
-    let threads = match settings.threads {
-        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
-        t => t,
-    }
-    .min(n_uav)
-    .max(1);
-    let threshold = problem.separation_target() + settings.candidate_margin;
-    let layouts: Vec<Layout> = (0..n_uav).map(|i| Layout::new(problem, i)).collect();
+    let threads = parallel::threads(settings.threads, n_uav);
+    let layouts: Vec<Layout> = (0..n_uav).map(|i| Layout::new(&problem, i)).collect();
 
     // Round 0 linearizes around the searched paths, which keep the formation's spacing
     // (or R_safe, where it is squeezed) wherever the map lets them.
     let mut positions: Vec<Vec<Vec2>> = problem.drones.iter().map(|d| d.path.clone()).collect();
+    let mut fixed = fixed_parts(&problem, &boxes, &positions, threads);
     let mut states: Vec<Option<Vec<f64>>> = vec![None; n_uav];
     let mut normals = HashMap::new();
     let mut solves = vec![0u32; n_uav];
@@ -55,7 +62,8 @@ pub(super) fn solve(
     let mut round = 0u32;
     let mut last_objective = f64::INFINITY;
     loop {
-        let planes = split_planes(problem, boxes, &positions, threshold, &mut normals);
+        let threshold = problem.separation_target() + settings.candidate_margin;
+        let planes = split_planes(&problem, &boxes, &positions, threshold, &mut normals);
         let references: Vec<Vec<f64>> = (0..n_uav)
             .map(|i| {
                 states[i]
@@ -63,7 +71,22 @@ pub(super) fn solve(
                     .unwrap_or_else(|| layouts[i].columns_at(&positions[i]))
             })
             .collect();
-        let solved = run_round(problem, boxes, &positions, &planes, &references, threads);
+        let idle: Vec<bool> = (0..n_uav)
+            .map(|i| {
+                let quiet = |j: usize| change[j] < settings.tolerance;
+                quiet(i) && (i == 0 || quiet(i - 1)) && planes[i].iter().all(|h| quiet(h.j))
+            })
+            .collect();
+        let round_data = Round {
+            idle: &idle,
+            problem: &problem,
+            boxes: &boxes,
+            fixed: &fixed,
+            positions: &positions,
+            planes: &planes,
+            references: &references,
+        };
+        let solved = run_round(&round_data, threads);
         round += 1;
         let mut objective = 0.0;
         let step = if round > DAMPED_FROM {
@@ -98,18 +121,29 @@ pub(super) fn solve(
         let worst = worst_pair(&positions);
         let feasible = worst.is_none_or(|w| w.3 >= problem.r_safe);
         let moved = change.iter().copied().fold(0.0, f64::max);
+        let deviation = match &problem.obstacles {
+            Some(obstacles) if round >= MARGIN_CHECKED_FROM => {
+                uncovered_deviation(&problem, obstacles, &positions)
+            }
+            _ => 0.0,
+        };
+        let margin_short = deviation > problem.flight_margin;
         tracing::debug!(
             round,
             moved,
             objective,
             worst = worst.map_or(f64::INFINITY, |w| w.3),
             planes = planes.iter().map(Vec::len).sum::<usize>(),
+            margin = problem.flight_margin,
+            deviation,
+            idle = idle.iter().filter(|&&b| b).count(),
             "simultaneous round"
         );
         let settled =
             (objective - last_objective).abs() <= OBJECTIVE_TOLERANCE * objective.abs().max(1.0);
         last_objective = objective;
-        let converged = feasible && (moved < settings.tolerance || (round > 1 && settled));
+        let converged =
+            feasible && !margin_short && (moved < settings.tolerance || (round > 1 && settled));
         if converged || round >= settings.max_scp_iterations {
             if !feasible {
                 let (i, j, k, distance) = worst.unwrap_or((0, 0, 0, 0.0));
@@ -134,7 +168,7 @@ pub(super) fn solve(
             let drones = (0..n_uav)
                 .map(|i| {
                     finish(
-                        problem,
+                        &problem,
                         i,
                         states[i].as_deref(),
                         solves[i],
@@ -148,61 +182,32 @@ pub(super) fn solve(
                 drones,
                 scheme: Scheme::Simultaneous,
                 rounds: round,
+                flight_margin: problem.flight_margin,
             });
+        }
+        if margin_short {
+            // The flown curves stray more than the margin planned for: plan the next round
+            // with a quarter more than they strayed.
+            problem.to_mut().flight_margin = MARGIN_GROWTH * deviation;
+            boxes = Cow::Owned(sample_boxes(&problem)?);
+            fixed = fixed_parts(&problem, &boxes, &positions, threads);
         }
     }
 }
 
-/// Solves every UAV's QP of one round, on `threads` scoped threads (UAV i on thread
-/// i mod threads). Results in drone order.
-fn run_round(
-    problem: &FormationProblem,
-    boxes: &[Vec<Option<Rect>>],
-    positions: &[Vec<Vec2>],
-    planes: &[Vec<HalfPlane>],
-    references: &[Vec<f64>],
-    threads: usize,
-) -> Vec<Solved> {
-    let n_uav = problem.drones.len();
-    let one = |i: usize| solve_uav(problem, &boxes[i], positions, &planes[i], &references[i], i);
-    if threads <= 1 {
-        return (0..n_uav).map(one).collect();
-    }
-    let mut out: Vec<Option<Solved>> = (0..n_uav).map(|_| None).collect();
-    std::thread::scope(|scope| {
-        let workers: Vec<_> = (0..threads)
-            .map(|t| {
-                let one = &one;
-                scope.spawn(move || {
-                    (t..n_uav)
-                        .step_by(threads)
-                        .map(|i| (i, one(i)))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        for w in workers {
-            match w.join() {
-                Ok(done) => {
-                    for (i, r) in done {
-                        out[i] = Some(r);
-                    }
-                }
-                Err(panic) => std::panic::resume_unwind(panic),
-            }
-        }
-    });
-    out.into_iter()
-        .enumerate()
-        .map(|(i, r)| {
-            r.unwrap_or_else(|| {
-                Err(OptimizeError::Input(format!(
-                    "UAV {}: no result from its worker",
-                    problem.drones[i].id
-                )))
-            })
-        })
-        .collect()
+/// How much more than the largest deviation found the raised flight margin is.
+const MARGIN_GROWTH: f64 = 1.25;
+
+/// The first round whose trajectories are checked against the flight margin. Round 1's
+/// linearize around the searched paths and are far from the result (on swarm16 the next
+/// round moves them 4.4 m); a margin raised for them stays raised (it only grows, so the
+/// rounds cannot chase it up and down), which cost narrow-aisle 4 mm of its worst pair's
+/// error for a curve it no longer flies.
+const MARGIN_CHECKED_FROM: u32 = 2;
+
+/// Solves every UAV's QP of one round on `threads` threads. Results in drone order.
+fn run_round(round: &Round, threads: usize) -> Vec<Solved> {
+    parallel::map(round.problem.drones.len(), threads, |i| solve_uav(round, i))
 }
 
 /// The first solve of a round leaves out the bound rows with room to spare at the UAV's
@@ -270,28 +275,68 @@ fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
     true
 }
 
-/// UAV i's QP of one round: its half-planes, and the formation term against UAV i − 1's
-/// previous-round positions; `reference` is its previous state (the watched rows').
-fn solve_uav(
+/// What one round's QPs are built from, per UAV in drone order where a slice.
+struct Round<'a> {
+    problem: &'a FormationProblem,
+    boxes: &'a [Vec<Option<Rect>>],
+    /// The rows and cost terms that stay the same between rounds.
+    fixed: &'a [FixedQp],
+    /// The positions of the round before.
+    positions: &'a [Vec<Vec2>],
+    planes: &'a [Vec<HalfPlane>],
+    /// The state of the round before (the watched rows').
+    references: &'a [Vec<f64>],
+    /// The UAVs whose trajectory, formation neighbour and separation partners all moved
+    /// less than the tolerance in the round before: their QP is nearly the one they just
+    /// solved, so they keep their state if it satisfies every row of this one.
+    idle: &'a [bool],
+}
+
+/// The rows and cost terms of every UAV's QP that stay the same while the boxes do, built
+/// on the round's threads.
+fn fixed_parts(
     problem: &FormationProblem,
-    boxes: &[Option<Rect>],
+    boxes: &[Vec<Option<Rect>>],
     positions: &[Vec<Vec2>],
-    planes: &[HalfPlane],
-    reference: &[f64],
+    threads: usize,
+) -> Vec<FixedQp> {
+    parallel::map(problem.drones.len(), threads, |i| {
+        uav_data(problem, &boxes[i], positions, i).fixed()
+    })
+}
+
+/// UAV i's data for a round: the formation term against UAV i − 1's `positions`.
+fn uav_data<'a>(
+    problem: &'a FormationProblem,
+    boxes: &'a [Option<Rect>],
+    positions: &[Vec<Vec2>],
     i: usize,
-) -> Solved {
-    let id = problem.drones[i].id;
+) -> UavData<'a> {
     let neighbor = (i > 0).then(|| positions[i - 1].as_slice());
     let (targets, gain) = formation_targets(problem, i, neighbor);
-    let data = UavData {
+    UavData {
         problem,
         i,
         boxes,
         targets,
         gain,
-    };
-    let full = data.build(planes, false);
+    }
+}
+
+/// UAV i's QP of one round: its half-planes, and the formation term against UAV i − 1's
+/// previous-round positions.
+fn solve_uav(round: &Round, i: usize) -> Solved {
+    let problem = round.problem;
+    let id = problem.drones[i].id;
+    let data = uav_data(problem, &round.boxes[i], round.positions, i);
+    let planes = &round.planes[i];
+    let full = round.fixed[i].with_round(&data, planes);
+    let reference = &round.references[i];
+    if round.idle[i] && full.slacks(reference).iter().all(|&r| r >= 0.0) {
+        return Ok((reference.clone(), 0, full.objective(reference)));
+    }
     let mut keep = watched_rows(&full, reference, problem.a_max);
+
     let mut iterations = 0;
     let mut solves = 0;
     loop {
@@ -376,6 +421,7 @@ mod tests {
                 path: path.clone(),
                 corridors: vec![corridor; n],
             }],
+            obstacles: None,
         };
         (problem, vec![Some(corridor); n])
     }
@@ -386,7 +432,18 @@ mod tests {
         let layout = Layout::new(&problem, 0);
         let positions = vec![problem.drones[0].path.clone()];
         let reference = layout.columns_at(&positions[0]);
-        let (x, _, _) = solve_uav(&problem, &boxes, &positions, &[], &reference, 0).unwrap();
+        let all_boxes = vec![boxes.clone()];
+        let fixed = fixed_parts(&problem, &all_boxes, &positions, 1);
+        let round = Round {
+            problem: &problem,
+            boxes: &all_boxes,
+            fixed: &fixed,
+            positions: &positions,
+            planes: &[vec![]],
+            references: std::slice::from_ref(&reference),
+            idle: &[false],
+        };
+        let (x, _, _) = solve_uav(&round, 0).unwrap();
 
         let (targets, gain) = formation_targets(&problem, 0, None);
         let full = UavData {
