@@ -216,13 +216,19 @@ fn run_round(round: &Round, threads: usize) -> Vec<Solved> {
 /// left out shrinks the KKT system clarabel factors each iteration (on swarm16 about 85 % of
 /// the rows). The solution is then checked against every row; where it violates one, the
 /// rows of that kind within [`WATCH_WINDOW`] samples of it are added (an acceleration pushed
-/// back at one sample moves to its neighbours), with every row it comes within the same
-/// room of, and the QP is solved again: what is returned satisfies all the rows.
+/// back at one sample moves to its neighbours; all of them past [`WATCH_MANY`]), with every
+/// row it comes within the same room of, and the QP is solved again: what is returned
+/// satisfies all the rows.
 const WATCH_ACCEL: f64 = 0.5;
 /// See [`WATCH_ACCEL`], m.
 const WATCH_DISTANCE: f64 = 1.0;
 /// See [`WATCH_ACCEL`], samples.
 const WATCH_WINDOW: usize = 3;
+/// A solve that violates more acceleration rows left out than this strays from the
+/// reference everywhere (round 1 on swarm16, from the searched paths: 1004 rows in 23
+/// solves), so the next one keeps them all rather than a window around each: round 1's
+/// QPs 39 → 32.
+const WATCH_MANY: usize = 30;
 /// After this many solves with rows left out, the QP is solved with all of them.
 const WATCH_SOLVES: u32 = 6;
 
@@ -264,7 +270,12 @@ fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
     if hit.is_empty() {
         return false;
     }
+    let all_accel = hit.iter().filter(|h| h.0).count() > WATCH_MANY;
     for ((kept, kind), &r) in keep.iter_mut().zip(&qp.kinds).zip(&room) {
+        if all_accel && matches!(kind, RowKind::Accel { .. }) {
+            *kept = true;
+            continue;
+        }
         let near = step(kind).is_some_and(|k| {
             let accel = matches!(kind, RowKind::Accel { .. });
             hit.iter()
