@@ -394,12 +394,13 @@ fn formation_targets(
     (targets, gain)
 }
 
+/// UAV i's solution from its state `x`, with its counts of (QP solves, interior-point
+/// iterations).
 fn finish(
     problem: &FormationProblem,
     i: usize,
     x: Option<&[f64]>,
-    scp: u32,
-    ipm: u32,
+    (scp, ipm): (u32, u32),
     status: ScpStatus,
     change: f64,
 ) -> DroneSolution {

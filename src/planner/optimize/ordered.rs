@@ -160,8 +160,7 @@ fn solve_one(
                 problem,
                 i,
                 iterate.as_deref(),
-                scp,
-                total_ipm,
+                (scp, total_ipm),
                 ScpStatus::Converged,
                 change,
             ));
@@ -172,8 +171,7 @@ fn solve_one(
                     problem,
                     i,
                     iterate.as_deref(),
-                    scp,
-                    total_ipm,
+                    (scp, total_ipm),
                     ScpStatus::IterationCap,
                     change,
                 ));

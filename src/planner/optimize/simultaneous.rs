@@ -167,15 +167,8 @@ pub(super) fn solve(
             };
             let drones = (0..n_uav)
                 .map(|i| {
-                    finish(
-                        &problem,
-                        i,
-                        states[i].as_deref(),
-                        solves[i],
-                        ipm[i],
-                        status,
-                        change[i],
-                    )
+                    let counts = (solves[i], ipm[i]);
+                    finish(&problem, i, states[i].as_deref(), counts, status, change[i])
                 })
                 .collect();
             return Ok(Optimized {
