@@ -252,11 +252,12 @@ pub fn deviation_bounds_of(positions: &[Vec2], dt: f64) -> Vec<f64> {
         )
         .deviation_bounds()
     };
-    axis(0)
-        .into_iter()
-        .zip(axis(1))
-        .map(|(ex, ey)| ex.hypot(ey))
-        .collect()
+    combined(axis(0), axis(1))
+}
+
+/// Per interval, the two axes' deviation bounds as one distance.
+fn combined(x: Vec<f64>, y: Vec<f64>) -> Vec<f64> {
+    x.into_iter().zip(y).map(|(ex, ey)| ex.hypot(ey)).collect()
 }
 
 /// Minimum-jerk blend 10τ³ − 15τ⁴ + 6τ⁵ from 0 to 1 over `duration`: value, rate, accel.
@@ -331,12 +332,7 @@ impl Reference {
     /// Anything the segments keep — clearance, separation — the flown curve keeps less at
     /// most this much (twice, for a pair).
     pub fn deviation_bounds(&self) -> Vec<f64> {
-        self.x
-            .deviation_bounds()
-            .into_iter()
-            .zip(self.y.deviation_bounds())
-            .map(|(ex, ey)| ex.hypot(ey))
-            .collect()
+        combined(self.x.deviation_bounds(), self.y.deviation_bounds())
     }
 
     pub fn profile(&self) -> &FlightProfile {

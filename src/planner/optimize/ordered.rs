@@ -152,29 +152,25 @@ fn solve_one(
         let uncovered = !close_intervals(&pos, earlier, threshold).is_subset(&candidates);
         iterate = Some(x);
 
-        let converged =
-            feasible && !uncovered && (earlier.is_empty() || change < settings.tolerance);
-        // With no earlier UAV there is nothing to convexify: one solve is exact.
-        if converged || (feasible && !uncovered && candidates.is_empty()) {
-            return Ok(finish(
+        let done = |status| {
+            finish(
                 problem,
                 i,
                 iterate.as_deref(),
                 (scp, total_ipm),
-                ScpStatus::Converged,
+                status,
                 change,
-            ));
+            )
+        };
+        let converged =
+            feasible && !uncovered && (earlier.is_empty() || change < settings.tolerance);
+        // With no earlier UAV there is nothing to convexify: one solve is exact.
+        if converged || (feasible && !uncovered && candidates.is_empty()) {
+            return Ok(done(ScpStatus::Converged));
         }
         if scp >= settings.max_scp_iterations {
             if feasible {
-                return Ok(finish(
-                    problem,
-                    i,
-                    iterate.as_deref(),
-                    (scp, total_ipm),
-                    ScpStatus::IterationCap,
-                    change,
-                ));
+                return Ok(done(ScpStatus::IterationCap));
             }
             let (j, k, dist) = worst.unwrap_or((0, 0, 0.0));
             return Err(infeasible(
