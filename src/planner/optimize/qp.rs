@@ -9,20 +9,55 @@ use super::separation::HalfPlane;
 use super::{FormationProblem, MARGIN_ACCEL, MARGIN_DISTANCE};
 use crate::planner::geometry::{Rect, Vec2};
 
+/// The most columns an [`Affine`] holds: the widest stencil, the smoothness term's
+/// s^k, spans q^k … q^(k+3) on one axis (a separation row spans two, both axes of q^k).
+const MAX_TERMS: usize = 4;
+
 /// A linear function of the QP's columns plus a constant: how one coordinate of a sample's
-/// position, velocity or acceleration depends on the free positions.
-#[derive(Debug, Clone, Default)]
+/// position, velocity or acceleration depends on the free positions. Its terms live inline
+/// (at most [`MAX_TERMS`]): building the rows and the cost makes tens of thousands of
+/// these per UAV, and a heap allocation each was most of a QP's setup (swarm16: 15 ms of
+/// a 16-UAV build on two threads).
+#[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Affine {
-    pub(super) terms: Vec<(usize, f64)>,
+    terms: [(usize, f64); MAX_TERMS],
+    len: usize,
     pub(super) constant: f64,
 }
 
 impl Affine {
     fn constant(c: f64) -> Self {
         Self {
-            terms: Vec::new(),
             constant: c,
+            ..Self::default()
         }
+    }
+
+    fn column(col: usize) -> Self {
+        let mut e = Self::default();
+        e.add(col, 1.0);
+        e
+    }
+
+    /// The (column, coefficient) terms.
+    pub(super) fn terms(&self) -> &[(usize, f64)] {
+        &self.terms[..self.len]
+    }
+
+    /// Adds v to column `col`'s coefficient.
+    fn add(&mut self, col: usize, v: f64) {
+        if let Some(t) = self.terms[..self.len].iter_mut().find(|(c, _)| *c == col) {
+            t.1 += v;
+            return;
+        }
+        // The stencils are fixed by the double integrator (see MAX_TERMS): a wider one is a
+        // bug here, not something an input can cause.
+        assert!(
+            self.len < MAX_TERMS,
+            "an affine term wider than {MAX_TERMS} columns"
+        );
+        self.terms[self.len] = (col, v);
+        self.len += 1;
     }
 
     /// Σ wᵢ·eᵢ, with the terms of one column merged.
@@ -30,11 +65,8 @@ impl Affine {
         let mut out = Affine::default();
         for &(w, e) in parts {
             out.constant += w * e.constant;
-            for &(col, v) in &e.terms {
-                match out.terms.iter_mut().find(|(c, _)| *c == col) {
-                    Some(t) => t.1 += w * v,
-                    None => out.terms.push((col, w * v)),
-                }
+            for &(col, v) in e.terms() {
+                out.add(col, w * v);
             }
         }
         out
@@ -48,7 +80,7 @@ impl Affine {
     pub(super) fn at(&self, x: &[f64]) -> f64 {
         self.constant
             + self
-                .terms
+                .terms()
                 .iter()
                 .map(|&(c, v)| v * x.get(c).copied().unwrap_or(0.0))
                 .sum::<f64>()
@@ -94,10 +126,7 @@ impl Layout {
         } else if k >= self.last {
             Affine::constant(self.goal[d])
         } else {
-            Affine {
-                terms: vec![(2 * (k - 2) + d, 1.0)],
-                constant: 0.0,
-            }
+            Affine::column(2 * (k - 2) + d)
         }
     }
 
@@ -235,28 +264,43 @@ impl Qp {
     }
 }
 
-/// Sorted sparse triplets → CSC, summing duplicates and keeping explicit zeros (so the
+/// Sparse triplets → CSC, summing duplicates and keeping explicit zeros (so the
 /// pattern depends only on the problem's structure, which lets clarabel update in place).
-fn csc(nrows: usize, ncols: usize, mut t: Vec<(usize, usize, f64)>) -> CscMatrix<f64> {
-    t.sort_unstable_by_key(|&(r, c, _)| (c, r));
-    let mut colptr = vec![0usize; ncols + 1];
-    let mut rowval = Vec::with_capacity(t.len());
-    let mut nzval: Vec<f64> = Vec::with_capacity(t.len());
-    let mut last: Option<(usize, usize)> = None;
-    for (r, c, v) in t {
-        if last == Some((r, c)) {
-            if let Some(x) = nzval.last_mut() {
-                *x += v;
-            }
-            continue;
-        }
-        last = Some((r, c));
-        rowval.push(r);
-        nzval.push(v);
-        colptr[c + 1] += 1;
+/// The triplets are bucketed by column in one pass and each column's few entries sorted by
+/// row: a whole sort of the 20 000 triplets of a swarm50 UAV was most of building its QP.
+fn csc(nrows: usize, ncols: usize, t: Vec<(usize, usize, f64)>) -> CscMatrix<f64> {
+    let mut start = vec![0usize; ncols + 1];
+    for &(_, c, _) in &t {
+        start[c + 1] += 1;
     }
     for c in 0..ncols {
-        colptr[c + 1] += colptr[c];
+        start[c + 1] += start[c];
+    }
+    let mut next = start.clone();
+    let mut bucketed = vec![(0usize, 0.0f64); t.len()];
+    for (r, c, v) in t {
+        bucketed[next[c]] = (r, v);
+        next[c] += 1;
+    }
+    let mut colptr = Vec::with_capacity(ncols + 1);
+    let mut rowval = Vec::with_capacity(bucketed.len());
+    let mut nzval: Vec<f64> = Vec::with_capacity(bucketed.len());
+    colptr.push(0);
+    for c in 0..ncols {
+        let column = &mut bucketed[start[c]..start[c + 1]];
+        // Stable, so duplicates sum in the order they were pushed.
+        column.sort_by_key(|&(r, _)| r);
+        let first = rowval.len();
+        for &(r, v) in column.iter() {
+            match nzval.last_mut() {
+                Some(x) if rowval.len() > first && rowval.last() == Some(&r) => *x += v,
+                _ => {
+                    rowval.push(r);
+                    nzval.push(v);
+                }
+            }
+        }
+        colptr.push(rowval.len());
     }
     CscMatrix::new(nrows, ncols, colptr, rowval, nzval)
 }
@@ -305,10 +349,10 @@ impl Inequalities {
     /// solver reports the infeasibility and phase one names it.
     fn push(&mut self, e: &Affine, rhs: f64, kind: RowKind, slack: bool) {
         let rhs = rhs - e.constant;
-        if e.terms.is_empty() && !slack && rhs >= 0.0 {
+        if e.terms().is_empty() && !slack && rhs >= 0.0 {
             return;
         }
-        for &(c, v) in &e.terms {
+        for &(c, v) in e.terms() {
             self.at.push((self.row, c, v));
         }
         if slack {
@@ -573,8 +617,8 @@ impl Cost {
 
     /// Adds w·e(x)² = ½xᵀ(2w eₓeₓᵀ)x + 2w e₀ eₓᵀx + w e₀².
     fn add_square(&mut self, w: f64, e: &Affine) {
-        for &(ci, vi) in &e.terms {
-            for &(cj, vj) in &e.terms {
+        for &(ci, vi) in e.terms() {
+            for &(cj, vj) in e.terms() {
                 if ci <= cj {
                     self.pt.push((ci, cj, 2.0 * w * vi * vj));
                 }
