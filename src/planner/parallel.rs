@@ -1,6 +1,7 @@
 //! Maps over indices on scoped worker threads: the planner's per-UAV work (swarm-A* paths,
 //! corridors, each round's QPs) is independent from one UAV to the next.
 
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Worker threads for `items` items: `requested`, or one per available core when it is 0,
@@ -64,6 +65,61 @@ pub fn map_with<S, T: Send>(
     out.into_iter().flatten().collect()
 }
 
+/// `f` of every index in `order` (a permutation of 0..n) on `threads` scoped threads, taken
+/// in that order: a caller that knows the items' costs puts the longest first, so the last
+/// ones taken are short and no thread idles long at the end. Once an item fails, the items
+/// after it (by index) that no thread has taken yet are skipped: their results would be
+/// thrown away. The result is every item's in index order, or the error of the lowest index
+/// that fails — the same whatever the threads and the order, since every index below a
+/// failing one still runs.
+pub fn try_map<T: Send, E: Send>(
+    order: &[usize],
+    threads: usize,
+    f: impl Fn(usize) -> Result<T, E> + Sync,
+) -> Result<Vec<T>, E> {
+    let n = order.len();
+    let next = AtomicUsize::new(0);
+    let failed = AtomicUsize::new(usize::MAX);
+    let out: Mutex<Vec<Option<Result<T, E>>>> = Mutex::new((0..n).map(|_| None).collect());
+    let work = || {
+        loop {
+            let taken = next.fetch_add(1, Ordering::Relaxed);
+            let Some(&i) = order.get(taken) else { break };
+            if i > failed.load(Ordering::Relaxed) {
+                continue;
+            }
+            let r = f(i);
+            if r.is_err() {
+                failed.fetch_min(i, Ordering::Relaxed);
+            }
+            // A worker that panicked cannot have left the vector half-written: a slot is
+            // written whole under the lock.
+            let mut slots = out.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+            if let Some(slot) = slots.get_mut(i) {
+                *slot = Some(r);
+            }
+        }
+    };
+    let threads = threads.clamp(1, n.max(1));
+    if threads == 1 {
+        work();
+    } else {
+        std::thread::scope(|scope| {
+            let workers: Vec<_> = (0..threads).map(|_| scope.spawn(work)).collect();
+            for w in workers {
+                if let Err(panic) = w.join() {
+                    std::panic::resume_unwind(panic);
+                }
+            }
+        });
+    }
+    let slots = out
+        .into_inner()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    // Below the lowest failure every slot was filled; past it, the skipped ones are empty.
+    slots.into_iter().flatten().collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,5 +142,35 @@ mod tests {
             assert_eq!(calls.load(Ordering::Relaxed), 17);
         }
         assert!(map(0, 4, |i| i).is_empty());
+    }
+
+    #[test]
+    fn try_map_returns_the_lowest_failure_and_skips_what_follows_it() {
+        for threads in [1, 2, 3] {
+            let order: Vec<usize> = (0..40).rev().collect();
+            let calls = AtomicUsize::new(0);
+            let out = try_map(&order, threads, |i| {
+                calls.fetch_add(1, Ordering::Relaxed);
+                if i % 7 == 3 { Err(i) } else { Ok(i) }
+            });
+            // Taken from 39 down, 38 fails first; 3 is the lowest failure and every index
+            // below it still runs.
+            assert_eq!(out, Err(3));
+            assert_eq!(calls.load(Ordering::Relaxed), 40);
+            let order: Vec<usize> = (0..40).collect();
+            let calls = AtomicUsize::new(0);
+            let out = try_map(&order, threads, |i| {
+                calls.fetch_add(1, Ordering::Relaxed);
+                if i == 5 { Err(i) } else { Ok(i) }
+            });
+            assert_eq!(out, Err(5));
+            if threads == 1 {
+                // Nothing past the failure runs (with more threads, what the others took
+                // before it failed does).
+                assert_eq!(calls.load(Ordering::Relaxed), 6);
+            }
+            let out: Result<Vec<usize>, ()> = try_map(&[2, 0, 1], threads, |i| Ok(i * 10));
+            assert_eq!(out, Ok(vec![0, 10, 20]));
+        }
     }
 }

@@ -35,6 +35,7 @@ mod ordered;
 mod qp;
 mod separation;
 mod simultaneous;
+mod split;
 
 use serde::{Deserialize, Serialize};
 

@@ -1,7 +1,7 @@
 //! The simultaneous scheme: rounds in which every UAV solves its QP at once, against the
 //! other UAVs' trajectories of the round before (the first round against the searched
 //! paths), with each close pair's separation split between the two
-//! ([`split_planes`](super::separation::split_planes)). A round's QPs are independent, so
+//! ([`split_planes`](super::split::split_planes)). A round's QPs are independent, so
 //! they run on scoped worker threads, one per core. Each QP is first solved without the
 //! bound rows that have room to spare at the UAV's previous trajectory, then checked
 //! against all of them ([`WATCH_ACCEL`]). A UAV whose inputs did not move keeps its
@@ -20,7 +20,8 @@ use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
 use super::diagnose::{OptimizeError, Violation, explain_infeasible};
 use super::flown::uncovered_deviation;
 use super::qp::{FixedQp, Layout, Qp, RowKind, UavData, solver_settings, status_name};
-use super::separation::{HalfPlane, split_planes, worst_pair};
+use super::separation::HalfPlane;
+use super::split::{split_planes, worst_pair};
 use super::{
     DAMPED_FROM, FormationProblem, OptimizeSettings, Optimized, Scheme, ScpStatus, finish,
     formation_targets, sample_boxes,
@@ -28,9 +29,28 @@ use super::{
 use crate::planner::geometry::{Rect, Vec2};
 use crate::planner::parallel;
 
-/// One UAV's QP solution in a round: the state vector, interior-point iterations and the
-/// objective's value.
-type Solved = Result<(Vec<f64>, u32, f64), OptimizeError>;
+/// One UAV's QP solution in a round.
+struct UavSolution {
+    /// The state (and slack) columns.
+    x: Vec<f64>,
+    /// Interior-point iterations over its solves.
+    iterations: u32,
+    /// The objective's value, with the constant the QP leaves out.
+    objective: f64,
+    /// How long it took, for the next round's order ([`slowest_first`]).
+    seconds: f64,
+}
+
+type Solved = Result<UavSolution, OptimizeError>;
+
+/// The order a round takes the UAVs in: the slowest to solve in the round before first
+/// (longest processing time first), so the round does not end waiting on one long QP
+/// started last. Ties, and the first round, in drone order.
+fn slowest_first(seconds: &[f64]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..seconds.len()).collect();
+    order.sort_by(|&a, &b| seconds[b].total_cmp(&seconds[a]));
+    order
+}
 
 /// The rounds stop once they are feasible and the summed objective changes by less than
 /// this fraction between rounds (or nothing moves more than the tolerance): samples may
@@ -59,11 +79,19 @@ pub(super) fn solve(
     let mut solves = vec![0u32; n_uav];
     let mut ipm = vec![0u32; n_uav];
     let mut change = vec![f64::INFINITY; n_uav];
+    let mut seconds = vec![0.0; n_uav];
     let mut round = 0u32;
     let mut last_objective = f64::INFINITY;
     loop {
         let threshold = problem.separation_target() + settings.candidate_margin;
-        let planes = split_planes(&problem, &boxes, &positions, threshold, &mut normals);
+        let planes = split_planes(
+            &problem,
+            &boxes,
+            &positions,
+            threshold,
+            &mut normals,
+            threads,
+        );
         let references: Vec<Vec<f64>> = (0..n_uav)
             .map(|i| {
                 states[i]
@@ -86,7 +114,7 @@ pub(super) fn solve(
             planes: &planes,
             references: &references,
         };
-        let solved = run_round(&round_data, threads);
+        let solved = run_round(&round_data, &slowest_first(&seconds), threads)?;
         round += 1;
         let mut objective = 0.0;
         let step = if round > DAMPED_FROM {
@@ -94,8 +122,14 @@ pub(super) fn solve(
         } else {
             1.0
         };
-        for (i, result) in solved.into_iter().enumerate() {
-            let (mut x, iterations, value) = result?;
+        for (i, solution) in solved.into_iter().enumerate() {
+            let UavSolution {
+                mut x,
+                iterations,
+                objective: value,
+                seconds: took,
+            } = solution;
+            seconds[i] = took;
             objective += value;
             // The state only: the slack columns vary with the planes.
             x.truncate(layouts[i].columns());
@@ -198,9 +232,21 @@ const MARGIN_GROWTH: f64 = 1.25;
 /// error for a curve it no longer flies.
 const MARGIN_CHECKED_FROM: u32 = 2;
 
-/// Solves every UAV's QP of one round on `threads` threads. Results in drone order.
-fn run_round(round: &Round, threads: usize) -> Vec<Solved> {
-    parallel::map(round.problem.drones.len(), threads, |i| solve_uav(round, i))
+/// Solves every UAV's QP of one round on `threads` threads, taking them in `order`.
+/// Results in drone order, each with the seconds it took; or the error of the first UAV (in
+/// drone order) whose QP fails, without solving the later ones not yet started.
+fn run_round(
+    round: &Round,
+    order: &[usize],
+    threads: usize,
+) -> Result<Vec<UavSolution>, OptimizeError> {
+    parallel::try_map(order, threads, |i| {
+        let t = std::time::Instant::now();
+        solve_uav(round, i).map(|s| UavSolution {
+            seconds: t.elapsed().as_secs_f64(),
+            ..s
+        })
+    })
 }
 
 /// The first solve of a round leaves out the bound rows with room to spare at the UAV's
@@ -264,6 +310,17 @@ fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
         return false;
     }
     let all_accel = hit.iter().filter(|h| h.0).count() > WATCH_MANY;
+    // Which samples lie within the window of a violated row, per kind (acceleration,
+    // corridor): one pass over the hits instead of one per row.
+    let samples = qp.layout.columns() / 2 + 3;
+    let mut near_hit = [vec![false; samples], vec![false; samples]];
+    for &(accel, k) in &hit {
+        let marks = &mut near_hit[usize::from(accel)];
+        let to = (k + WATCH_WINDOW + 1).min(marks.len());
+        if let Some(window) = marks.get_mut(k.saturating_sub(WATCH_WINDOW)..to) {
+            window.fill(true);
+        }
+    }
     for ((kept, kind), &r) in keep.iter_mut().zip(&qp.kinds).zip(&room) {
         if all_accel && matches!(kind, RowKind::Accel { .. }) {
             *kept = true;
@@ -271,8 +328,10 @@ fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
         }
         let near = step(kind).is_some_and(|k| {
             let accel = matches!(kind, RowKind::Accel { .. });
-            hit.iter()
-                .any(|&(a, h)| a == accel && k.abs_diff(h) <= WATCH_WINDOW)
+            near_hit[usize::from(accel)]
+                .get(k)
+                .copied()
+                .unwrap_or(false)
         });
         *kept |= near || tight(kind, r, a_max);
     }
@@ -337,7 +396,12 @@ fn solve_uav(round: &Round, i: usize) -> Solved {
     let full = round.fixed[i].with_round(&data, planes);
     let reference = &round.references[i];
     if round.idle[i] && full.slacks(reference).iter().all(|&r| r >= 0.0) {
-        return Ok((reference.clone(), 0, full.objective(reference)));
+        return Ok(UavSolution {
+            x: reference.clone(),
+            iterations: 0,
+            objective: full.objective(reference),
+            seconds: 0.0,
+        });
     }
     let mut keep = watched_rows(&full, reference, problem.a_max);
 
@@ -377,11 +441,12 @@ fn solve_uav(round: &Round, i: usize) -> Solved {
         if !widen(&full, &s.solution.x, problem.a_max, &mut keep) {
             // The stopping rule compares objectives across rounds, whose targets move, so
             // it needs the constant the QP leaves out.
-            return Ok((
-                s.solution.x.clone(),
+            return Ok(UavSolution {
+                x: s.solution.x.clone(),
                 iterations,
-                s.solution.obj_val + full.constant,
-            ));
+                objective: s.solution.obj_val + full.constant,
+                seconds: 0.0,
+            });
         }
     }
 }
@@ -447,7 +512,7 @@ mod tests {
             references: std::slice::from_ref(&reference),
             idle: &[false],
         };
-        let (x, _, _) = solve_uav(&round, 0).unwrap();
+        let x = solve_uav(&round, 0).unwrap().x;
 
         let (targets, gain) = formation_targets(&problem, 0, None);
         let full = UavData {
