@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::planner::clearance::segment_clearance;
 use crate::planner::geometry::{CenterPose, Vec2, rotation, segment_closest_to_origin, vec2};
 use crate::planner::optimize::{Scheme, SolveReport};
+use crate::planner::parallel;
 use crate::planner::trajectory::TrajectorySample;
 use crate::scenario::MapSpec;
 
@@ -169,28 +170,36 @@ pub fn plan_metrics(
 /// Smallest distance between two UAVs, over every pair and every interval: both move
 /// linearly over an interval, so their difference sweeps a segment.
 pub fn min_separation(trajectories: &[&[TrajectorySample]]) -> f64 {
-    let mut best = f64::INFINITY;
-    for (i, ti) in trajectories.iter().enumerate() {
+    let n = trajectories.len();
+    // Per UAV against the ones after it, on every core.
+    parallel::map(n, parallel::threads(0, n), |i| {
+        let ti = trajectories[i];
+        let mut best = f64::INFINITY;
         for tj in &trajectories[i + 1..] {
-            let n = ti.len().min(tj.len());
-            for k in 0..n.saturating_sub(1) {
+            for k in 0..ti.len().min(tj.len()).saturating_sub(1) {
                 let d0 = vec2(ti[k].p) - vec2(tj[k].p);
                 let d1 = vec2(ti[k + 1].p) - vec2(tj[k + 1].p);
                 best = best.min(segment_closest_to_origin(d0, d1).norm());
             }
         }
-    }
-    best
+        best
+    })
+    .into_iter()
+    .fold(f64::INFINITY, f64::min)
 }
 
 /// Smallest signed distance from any trajectory segment to any obstacle (negative when a
 /// segment enters one).
 pub fn min_obstacle_clearance(trajectories: &[&[TrajectorySample]], map: &MapSpec) -> f64 {
-    trajectories
-        .iter()
-        .flat_map(|t| t.windows(2))
-        .map(|w| segment_clearance(vec2(w[0].p), vec2(w[1].p), map))
-        .fold(f64::INFINITY, f64::min)
+    let n = trajectories.len();
+    parallel::map(n, parallel::threads(0, n), |i| {
+        trajectories[i]
+            .windows(2)
+            .map(|w| segment_clearance(vec2(w[0].p), vec2(w[1].p), map))
+            .fold(f64::INFINITY, f64::min)
+    })
+    .into_iter()
+    .fold(f64::INFINITY, f64::min)
 }
 
 /// What the flown curves keep, proven rather than sampled: each flown position is within
@@ -219,15 +228,17 @@ pub fn flown_bound(
     margin: f64,
 ) -> FlownBound {
     let dev = |i: usize, k: usize| deviations[i].get(k).copied().unwrap_or(0.0);
-    let mut min_clearance = f64::INFINITY;
-    for (i, t) in trajectories.iter().enumerate() {
-        for (k, w) in t.windows(2).enumerate() {
-            min_clearance =
-                min_clearance.min(segment_clearance(vec2(w[0].p), vec2(w[1].p), map) - dev(i, k));
-        }
-    }
-    let mut min_separation = f64::INFINITY;
-    for (i, ti) in trajectories.iter().enumerate() {
+    // Per UAV on every core: its segments' clearance, and its distance to the UAVs after it
+    // (on swarm50 the obstacle distances alone were 70 ms on one).
+    let n = trajectories.len();
+    let per_uav = parallel::map(n, parallel::threads(0, n), |i| {
+        let ti = trajectories[i];
+        let clearance = ti
+            .windows(2)
+            .enumerate()
+            .map(|(k, w)| segment_clearance(vec2(w[0].p), vec2(w[1].p), map) - dev(i, k))
+            .fold(f64::INFINITY, f64::min);
+        let mut separation = f64::INFINITY;
         for (j, tj) in trajectories.iter().enumerate().skip(i + 1) {
             for k in 0..ti.len().min(tj.len()).saturating_sub(1) {
                 let d = segment_closest_to_origin(
@@ -235,10 +246,13 @@ pub fn flown_bound(
                     vec2(ti[k + 1].p) - vec2(tj[k + 1].p),
                 )
                 .norm();
-                min_separation = min_separation.min(d - dev(i, k) - dev(j, k));
+                separation = separation.min(d - dev(i, k) - dev(j, k));
             }
         }
-    }
+        (clearance, separation)
+    });
+    let min_clearance = per_uav.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
+    let min_separation = per_uav.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
     FlownBound {
         margin,
         max_deviation: deviations.iter().flatten().copied().fold(0.0, f64::max),

@@ -354,15 +354,14 @@ pub fn flown_optimize(
             .iter()
             .map(|d| d.trajectory.as_slice())
             .collect();
-        let deviations = trajectories
-            .iter()
-            .zip(&problem.drones)
-            .map(|(t, d)| {
-                Reference::new(t, FlightProfile::default())
-                    .map(|r| r.deviation_bounds())
-                    .map_err(|e| OptimizeError::Input(format!("UAV {}: {e}", d.id)))
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        let n = trajectories.len();
+        let deviations = parallel::map(n, parallel::threads(0, n), |i| {
+            Reference::new(trajectories[i], FlightProfile::default())
+                .map(|r| r.deviation_bounds())
+                .map_err(|e| OptimizeError::Input(format!("UAV {}: {e}", problem.drones[i].id)))
+        })
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?;
         let margin = optimized.flight_margin;
         let bound = metrics::flown_bound(&trajectories, &deviations, &scenario.map, margin);
         let kept =
