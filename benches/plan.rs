@@ -1,5 +1,5 @@
-//! Speed of the whole planner (search + trajectory optimization) on the paper's scenarios
-//! and swarm16, and of the optimizer alone against the horizon L for four UAVs.
+//! Speed of the whole planner (search + trajectory optimization) on the paper's scenarios,
+//! swarm16 and swarm50, and of the optimizer alone against the horizon L for four UAVs.
 //!
 //! `cargo bench --bench plan -- --warm-up-time 1 --measurement-time 3`
 //!
@@ -31,15 +31,15 @@ fn whole_plan(c: &mut Criterion) {
         group.bench_function(name, |b| b.iter(|| planner::plan(black_box(&sc)).unwrap()));
     }
     group.sample_size(10);
-    let sc = scenario("swarm16");
-    // Timing a failure would be meaningless: say so instead.
-    match planner::plan(&sc) {
-        Ok(_) => {
-            group.bench_function("swarm16", |b| {
-                b.iter(|| planner::plan(black_box(&sc)).unwrap())
-            });
+    for name in ["swarm16", "swarm50"] {
+        let sc = scenario(name);
+        // Timing a failure would be meaningless: say so instead.
+        match planner::plan(&sc) {
+            Ok(_) => {
+                group.bench_function(name, |b| b.iter(|| planner::plan(black_box(&sc)).unwrap()));
+            }
+            Err(e) => eprintln!("plan/{name}: not benchmarked, planning fails: {e}"),
         }
-        Err(e) => eprintln!("plan/swarm16: not benchmarked, planning fails: {e}"),
     }
     group.finish();
 }
