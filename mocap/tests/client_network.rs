@@ -368,7 +368,16 @@ async fn undecodable_frames_are_counted_apart_from_silence() {
         "not silence: {:?}",
         status.stats
     );
-    let first = status.first_decode_error.unwrap();
+    // The client names the first error of each connection; a stream declared undecodable
+    // connects again, and SERVERINFO clears it until the next frame fails (a few ms later).
+    // Read at the wrong instant it is empty: wait for it, briefly.
+    let mut first = status.first_decode_error;
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(2);
+    while first.is_none() && tokio::time::Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+        first = client.status().first_decode_error;
+    }
+    let first = first.expect("a decode error is named within 2 s");
     assert!(first.contains("byte"), "names the offset: {first}");
 
     // A server that goes away is silence.
