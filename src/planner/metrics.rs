@@ -170,36 +170,52 @@ pub fn plan_metrics(
 /// Smallest distance between two UAVs, over every pair and every interval: both move
 /// linearly over an interval, so their difference sweeps a segment.
 pub fn min_separation(trajectories: &[&[TrajectorySample]]) -> f64 {
-    let n = trajectories.len();
-    // Per UAV against the ones after it, on every core.
-    parallel::map(n, parallel::threads(0, n), |i| {
-        let ti = trajectories[i];
-        let mut best = f64::INFINITY;
-        for tj in &trajectories[i + 1..] {
-            for k in 0..ti.len().min(tj.len()).saturating_sub(1) {
-                let d0 = vec2(ti[k].p) - vec2(tj[k].p);
-                let d1 = vec2(ti[k + 1].p) - vec2(tj[k + 1].p);
-                best = best.min(segment_closest_to_origin(d0, d1).norm());
-            }
-        }
-        best
+    min_per_uav(trajectories.len(), |i| {
+        pairs_after(trajectories, i, |d, _, _| d)
     })
-    .into_iter()
-    .fold(f64::INFINITY, f64::min)
 }
 
 /// Smallest signed distance from any trajectory segment to any obstacle (negative when a
 /// segment enters one).
 pub fn min_obstacle_clearance(trajectories: &[&[TrajectorySample]], map: &MapSpec) -> f64 {
-    let n = trajectories.len();
-    parallel::map(n, parallel::threads(0, n), |i| {
-        trajectories[i]
-            .windows(2)
-            .map(|w| segment_clearance(vec2(w[0].p), vec2(w[1].p), map))
-            .fold(f64::INFINITY, f64::min)
+    min_per_uav(trajectories.len(), |i| {
+        segments_clear(trajectories[i], map, |_| 0.0)
     })
-    .into_iter()
-    .fold(f64::INFINITY, f64::min)
+}
+
+/// The smallest `f(i)` over the n UAVs, computed per UAV on every core (on swarm50 the
+/// obstacle distances alone were 70 ms on one).
+fn min_per_uav(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
+    parallel::map(n, parallel::threads(0, n), f)
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Smallest `bound(d, j, k)` over every interval k and UAV j after UAV i, d the two
+/// UAVs' distance over the interval.
+fn pairs_after(
+    trajectories: &[&[TrajectorySample]],
+    i: usize,
+    bound: impl Fn(f64, usize, usize) -> f64,
+) -> f64 {
+    let ti = trajectories[i];
+    let mut best = f64::INFINITY;
+    for (j, tj) in trajectories.iter().enumerate().skip(i + 1) {
+        for k in 0..ti.len().min(tj.len()).saturating_sub(1) {
+            let d0 = vec2(ti[k].p) - vec2(tj[k].p);
+            let d1 = vec2(ti[k + 1].p) - vec2(tj[k + 1].p);
+            best = best.min(bound(segment_closest_to_origin(d0, d1).norm(), j, k));
+        }
+    }
+    best
+}
+
+/// Smallest clearance of a trajectory's segments k from the obstacles, less `less(k)`.
+fn segments_clear(t: &[TrajectorySample], map: &MapSpec, less: impl Fn(usize) -> f64) -> f64 {
+    t.windows(2)
+        .enumerate()
+        .map(|(k, w)| segment_clearance(vec2(w[0].p), vec2(w[1].p), map) - less(k))
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// What the flown curves keep, proven rather than sampled: each flown position is within
@@ -228,31 +244,11 @@ pub fn flown_bound(
     margin: f64,
 ) -> FlownBound {
     let dev = |i: usize, k: usize| deviations[i].get(k).copied().unwrap_or(0.0);
-    // Per UAV on every core: its segments' clearance, and its distance to the UAVs after it
-    // (on swarm50 the obstacle distances alone were 70 ms on one).
     let n = trajectories.len();
-    let per_uav = parallel::map(n, parallel::threads(0, n), |i| {
-        let ti = trajectories[i];
-        let clearance = ti
-            .windows(2)
-            .enumerate()
-            .map(|(k, w)| segment_clearance(vec2(w[0].p), vec2(w[1].p), map) - dev(i, k))
-            .fold(f64::INFINITY, f64::min);
-        let mut separation = f64::INFINITY;
-        for (j, tj) in trajectories.iter().enumerate().skip(i + 1) {
-            for k in 0..ti.len().min(tj.len()).saturating_sub(1) {
-                let d = segment_closest_to_origin(
-                    vec2(ti[k].p) - vec2(tj[k].p),
-                    vec2(ti[k + 1].p) - vec2(tj[k + 1].p),
-                )
-                .norm();
-                separation = separation.min(d - dev(i, k) - dev(j, k));
-            }
-        }
-        (clearance, separation)
+    let min_clearance = min_per_uav(n, |i| segments_clear(trajectories[i], map, |k| dev(i, k)));
+    let min_separation = min_per_uav(n, |i| {
+        pairs_after(trajectories, i, |d, j, k| d - dev(i, k) - dev(j, k))
     });
-    let min_clearance = per_uav.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
-    let min_separation = per_uav.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
     FlownBound {
         margin,
         max_deviation: deviations.iter().flatten().copied().fold(0.0, f64::max),

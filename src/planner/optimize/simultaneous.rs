@@ -131,18 +131,11 @@ pub(super) fn solve(
             } = solution;
             seconds[i] = took;
             objective += value;
-            // The state only: the slack columns vary with the planes.
-            x.truncate(layouts[i].columns());
             solves[i] += 1;
             ipm[i] += iterations;
-            let x = match &states[i] {
-                Some(prev) if step < 1.0 => prev
-                    .iter()
-                    .zip(&x)
-                    .map(|(a, b)| a + step * (b - a))
-                    .collect(),
-                _ => x,
-            };
+            // The state only: the slack columns vary with the planes.
+            x.truncate(layouts[i].columns());
+            let x = damped(states[i].as_deref(), x, step);
             let pos = layouts[i].positions(&x);
             change[i] = pos
                 .iter()
@@ -180,19 +173,7 @@ pub(super) fn solve(
             feasible && !margin_short && (moved < settings.tolerance || (round > 1 && settled));
         if converged || round >= settings.max_scp_iterations {
             if !feasible {
-                let (i, j, k, distance) = worst.unwrap_or((0, 0, 0, 0.0));
-                // Name the later UAV of the pair, as the ordered scheme would.
-                let (a, b) = (problem.drones[i].id, problem.drones[j].id);
-                return Err(OptimizeError::Infeasible {
-                    id: b,
-                    step: k,
-                    t: k as f64 * problem.dt,
-                    violation: Violation::Separation {
-                        other: a,
-                        distance,
-                        r_safe: problem.r_safe,
-                    },
-                });
+                return Err(too_close(&problem, worst.unwrap_or((0, 0, 0, 0.0))));
             }
             let status = if converged {
                 ScpStatus::Converged
@@ -219,6 +200,36 @@ pub(super) fn solve(
             boxes = Cow::Owned(sample_boxes(&problem)?);
             fixed = fixed_parts(&problem, &boxes, &positions, threads);
         }
+    }
+}
+
+/// `x` a `step` of the way from the previous state (all of it without one).
+fn damped(previous: Option<&[f64]>, x: Vec<f64>, step: f64) -> Vec<f64> {
+    match previous {
+        Some(prev) if step < 1.0 => prev
+            .iter()
+            .zip(&x)
+            .map(|(a, b)| a + step * (b - a))
+            .collect(),
+        _ => x,
+    }
+}
+
+/// The error for rounds that end with pair (i, j) closer than R_safe over interval k,
+/// naming the later UAV of the pair, as the ordered scheme would.
+fn too_close(
+    problem: &FormationProblem,
+    (i, j, k, distance): (usize, usize, usize, f64),
+) -> OptimizeError {
+    OptimizeError::Infeasible {
+        id: problem.drones[j].id,
+        step: k,
+        t: k as f64 * problem.dt,
+        violation: Violation::Separation {
+            other: problem.drones[i].id,
+            distance,
+            r_safe: problem.r_safe,
+        },
     }
 }
 
