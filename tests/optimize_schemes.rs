@@ -1,12 +1,15 @@
 //! The simultaneous scheme against the paper's priority order on random maps: wherever the
 //! ordered scheme finds trajectories, the simultaneous one does too.
 //!
-//! Issue 14 asks for an objective (13a) never more than 2 % worse. That is not met yet: on
-//! most maps the two agree within 0.01 % (or the simultaneous one is better, by up to 1.2 %),
-//! but on some a pair settles on the other side of each other, a different local optimum,
-//! up to 8.0 % worse (seen: +6.9 %, +7.0 %, +8.0 %; a tighter stopping rule does not change
-//! it). The bound asserted here is therefore 10 %, so that a regression beyond what was
-//! measured fails; the 2 % goal stays open.
+//! Issue 14 asks for an objective (13a) never more than 2 % worse. That is not met yet: of
+//! the 57 maps of this seed that both schemes plan, 56 agree within 0.5 % (the simultaneous
+//! one up to 0.42 % better, at most 0.15 % worse), one is 5.73 % worse. There the formation
+//! compresses through the trees, round 1's QPs (which see no other UAV near the searched
+//! paths) plan pairs within 1 cm of each other, and round 2 splits them along directions
+//! taken from those positions, so pairs pick their sides at random; the rounds then stop at
+//! a 1 % change while still improving (with a 0.01 % rule: +2.66 % after 19 rounds). The
+//! bound asserted here is therefore 10 %, so that a regression beyond what was measured
+//! fails; the 2 % goal stays open (README, "Known limits").
 
 use formation_gs::planner;
 use formation_gs::planner::optimize::{
@@ -55,7 +58,8 @@ goal = [19.0, 37.0]
 
 proptest! {
     #![proptest_config(ProptestConfig {
-        cases: 12,
+        // 64 random maps: 57 that both schemes plan, about 2 s in the test profile.
+        cases: 64,
         rng_seed: proptest::test_runner::RngSeed::Fixed(14),
         ..ProptestConfig::default()
     })]
