@@ -63,6 +63,7 @@ fn colour(i: usize, n: usize) -> String {
     format!("hsl({hue:.0},70%,42%)")
 }
 
+/// Where the map lands in pixels: metres times `scale` off a `margin`, y up.
 struct Frame {
     scale: f64,
     margin: f64,
@@ -145,7 +146,17 @@ pub fn trajectories_svg(
         map.width * scale,
         map.height * scale
     );
-    // Corridors: each distinct one once, faint.
+    corridors(&mut s, drones, &f);
+    obstacles(&mut s, map, &f);
+    paths(&mut s, center, drones, &f);
+    snapshots(&mut s, drones, &f);
+    legend(&mut s, drones, &f, (w, h));
+    let _ = writeln!(s, "</svg>");
+    s
+}
+
+/// Every distinct corridor once, faint.
+fn corridors(s: &mut String, drones: &[FigureDrone<'_>], f: &Frame) {
     let _ = writeln!(
         s,
         r##"<g fill="#4a90d9" fill-opacity="0.04" stroke="#4a90d9" stroke-opacity="0.25" stroke-width="0.6">"##
@@ -162,13 +173,16 @@ pub fn trajectories_svg(
                 r#"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}"/>"#,
                 f.x(r.min.x),
                 f.y(r.max.y),
-                (r.max.x - r.min.x) * scale,
-                (r.max.y - r.min.y) * scale
+                (r.max.x - r.min.x) * f.scale,
+                (r.max.y - r.min.y) * f.scale
             );
         }
     }
     let _ = writeln!(s, "</g>");
-    // Obstacles.
+}
+
+/// The map's circles and rectangles.
+fn obstacles(s: &mut String, map: &MapSpec, f: &Frame) {
     let _ = writeln!(s, r##"<g fill="#555" fill-opacity="0.85">"##);
     for c in &map.circles {
         let _ = writeln!(
@@ -176,7 +190,7 @@ pub fn trajectories_svg(
             r#"<circle cx="{:.1}" cy="{:.1}" r="{:.1}"/>"#,
             f.x(c.center[0]),
             f.y(c.center[1]),
-            c.radius * scale
+            c.radius * f.scale
         );
     }
     for r in &map.rects {
@@ -185,12 +199,15 @@ pub fn trajectories_svg(
             r#"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}"/>"#,
             f.x(r.min[0]),
             f.y(r.max[1]),
-            (r.max[0] - r.min[0]) * scale,
-            (r.max[1] - r.min[1]) * scale
+            (r.max[0] - r.min[0]) * f.scale,
+            (r.max[1] - r.min[1]) * f.scale
         );
     }
     let _ = writeln!(s, "</g>");
-    // Center path.
+}
+
+/// The center path, dashed, and every UAV's trajectory in its colour.
+fn paths(s: &mut String, center: &[CenterPose], drones: &[FigureDrone<'_>], f: &Frame) {
     let pts: Vec<String> = center
         .iter()
         .map(|c| format!("{:.1},{:.1}", f.x(c.x), f.y(c.y)))
@@ -200,7 +217,6 @@ pub fn trajectories_svg(
         r##"<polyline points="{}" fill="none" stroke="#000" stroke-width="1" stroke-dasharray="5,4"/>"##,
         pts.join(" ")
     );
-    // Trajectories.
     let n = drones.len();
     for (i, d) in drones.iter().enumerate() {
         let pts: Vec<String> = d
@@ -215,48 +231,58 @@ pub fn trajectories_svg(
             colour(i, n)
         );
     }
-    // Formation snapshots.
+}
+
+/// The formation at the paper's snapshot samples ([`snapshot_indices`]): its outline (the
+/// UAVs' convex hull), each UAV as a dot, and the sample's k above it.
+fn snapshots(s: &mut String, drones: &[FigureDrone<'_>], f: &Frame) {
     let last = drones
         .iter()
         .map(|d| d.trajectory.len())
         .min()
         .unwrap_or(0)
         .saturating_sub(1);
-    if !drones.is_empty() && last > 0 {
-        for k in snapshot_indices(last) {
-            let pos: Vec<Vec2> = drones
-                .iter()
-                .map(|d| Vec2::new(d.trajectory[k].p[0], d.trajectory[k].p[1]))
-                .collect();
-            let outline: Vec<String> = hull(pos.clone())
-                .iter()
-                .map(|p| format!("{:.1},{:.1}", f.x(p.x), f.y(p.y)))
-                .collect();
+    if drones.is_empty() || last == 0 {
+        return;
+    }
+    let n = drones.len();
+    for k in snapshot_indices(last) {
+        let pos: Vec<Vec2> = drones
+            .iter()
+            .map(|d| Vec2::new(d.trajectory[k].p[0], d.trajectory[k].p[1]))
+            .collect();
+        let outline: Vec<String> = hull(pos.clone())
+            .iter()
+            .map(|p| format!("{:.1},{:.1}", f.x(p.x), f.y(p.y)))
+            .collect();
+        let _ = writeln!(
+            s,
+            r##"<polygon points="{}" fill="#f5a623" fill-opacity="0.25" stroke="#c77c00" stroke-width="1.2"/>"##,
+            outline.join(" ")
+        );
+        for (i, p) in pos.iter().enumerate() {
             let _ = writeln!(
                 s,
-                r##"<polygon points="{}" fill="#f5a623" fill-opacity="0.25" stroke="#c77c00" stroke-width="1.2"/>"##,
-                outline.join(" ")
-            );
-            for (i, p) in pos.iter().enumerate() {
-                let _ = writeln!(
-                    s,
-                    r##"<circle cx="{:.1}" cy="{:.1}" r="3.2" fill="{}" stroke="#000" stroke-width="0.5"/>"##,
-                    f.x(p.x),
-                    f.y(p.y),
-                    colour(i, n)
-                );
-            }
-            let top = pos.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
-            let mid = pos.iter().map(|p| p.x).sum::<f64>() / pos.len() as f64;
-            let _ = writeln!(
-                s,
-                r##"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="middle" fill="#7a4a00">k={k}</text>"##,
-                f.x(mid),
-                f.y(top) - 6.0
+                r##"<circle cx="{:.1}" cy="{:.1}" r="3.2" fill="{}" stroke="#000" stroke-width="0.5"/>"##,
+                f.x(p.x),
+                f.y(p.y),
+                colour(i, n)
             );
         }
+        let top = pos.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
+        let mid = pos.iter().map(|p| p.x).sum::<f64>() / pos.len() as f64;
+        let _ = writeln!(
+            s,
+            r##"<text x="{:.1}" y="{:.1}" font-size="11" text-anchor="middle" fill="#7a4a00">k={k}</text>"##,
+            f.x(mid),
+            f.y(top) - 6.0
+        );
     }
-    // Legend.
+}
+
+/// One swatch per UAV along the bottom of a `w` × `h` px figure, as many as fit.
+fn legend(s: &mut String, drones: &[FigureDrone<'_>], f: &Frame, (w, h): (f64, f64)) {
+    let n = drones.len();
     let ly = h - 14.0;
     let mut lx = f.margin;
     for (i, d) in drones.iter().enumerate() {
@@ -275,8 +301,6 @@ pub fn trajectories_svg(
             break;
         }
     }
-    let _ = writeln!(s, "</svg>");
-    s
 }
 
 /// Ticks at 1, 2 or 5 × 10^n covering [0, max].

@@ -28,147 +28,223 @@ pub fn render(plan: &Plan, caption: Option<&str>) -> String {
 /// Draws the plan's search stage with `flown` over it: each drone's flown path solid in its
 /// colour (an SVG `<path class="flown">`), its planned path faded under it.
 pub fn render_over(plan: &Plan, caption: Option<&str>, flown: &[FlownPath<'_>]) -> String {
-    let (w, h) = (plan.map.width, plan.map.height);
-    // About 800 px across the longer side, plus a margin and a legend strip below.
-    let scale = 800.0 / w.max(h);
-    let margin = 20.0;
-    let legend = 24.0 * (1.0 + (plan.drones.len() as f64 / 8.0).ceil()) + 10.0;
-    let (pw, ph) = (w * scale + 2.0 * margin, h * scale + 2.0 * margin + legend);
-    let x = |v: f64| margin + v * scale;
-    let y = |v: f64| margin + (h - v) * scale;
-    let stroke = (0.6 * plan.map.resolution * scale).clamp(1.0, 3.0);
+    let canvas = Canvas::of(plan);
     let mut s = String::new();
+    header(&mut s, plan, &canvas, !flown.is_empty());
+    corridors(&mut s, plan, &canvas);
+    obstacles(&mut s, plan, &canvas);
+    uav_paths(&mut s, plan, &canvas, !flown.is_empty());
+    center_path(&mut s, plan, &canvas);
+    flown_paths(&mut s, plan, &canvas, flown);
+    legend(&mut s, plan, &canvas, !flown.is_empty());
+    if let Some(c) = caption {
+        let _ = writeln!(
+            s,
+            r##"<text x="{:.1}" y="{:.1}" fill="#444">{}</text>"##,
+            canvas.margin,
+            canvas.margin - 6.0,
+            escape(c)
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// Where the map lands in pixels: metres times `scale` off a `margin`, y up, and the
+/// width of the paths' strokes.
+struct Canvas {
+    scale: f64,
+    margin: f64,
+    /// The map's height, m.
+    h: f64,
+    stroke: f64,
+}
+
+impl Canvas {
+    fn of(plan: &Plan) -> Self {
+        let (w, h) = (plan.map.width, plan.map.height);
+        // About 800 px across the longer side.
+        let scale = 800.0 / w.max(h);
+        Self {
+            scale,
+            margin: 20.0,
+            h,
+            stroke: (0.6 * plan.map.resolution * scale).clamp(1.0, 3.0),
+        }
+    }
+
+    fn x(&self, v: f64) -> f64 {
+        self.margin + v * self.scale
+    }
+
+    fn y(&self, v: f64) -> f64 {
+        self.margin + (self.h - v) * self.scale
+    }
+
+    /// The pixel row just below the map.
+    fn below(&self) -> f64 {
+        self.margin + self.h * self.scale
+    }
+}
+
+/// The `<svg>` element sized for the map and a legend strip below it, its title, and the
+/// map's frame.
+fn header(s: &mut String, plan: &Plan, c: &Canvas, flown: bool) {
+    let (w, h) = (plan.map.width, plan.map.height);
+    let legend = 24.0 * (1.0 + (plan.drones.len() as f64 / 8.0).ceil()) + 10.0;
+    let (pw, ph) = (
+        w * c.scale + 2.0 * c.margin,
+        h * c.scale + 2.0 * c.margin + legend,
+    );
     let _ = writeln!(
         s,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{pw:.0}" height="{ph:.0}" viewBox="0 0 {pw:.1} {ph:.1}" font-family="sans-serif" font-size="13">"#
     );
-    let what = if flown.is_empty() {
-        "search stage: center path, UAV paths, safe corridors"
-    } else {
+    let what = if flown {
         "flown paths (mocap) over the plan: center path, planned UAV paths, safe corridors"
+    } else {
+        "search stage: center path, UAV paths, safe corridors"
     };
     let _ = writeln!(s, "<title>{} — {what}</title>", escape(&plan.scenario));
     let _ = writeln!(
         s,
         r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#ffffff" stroke="#333333"/>"##,
-        x(0.0),
-        y(h),
-        w * scale,
-        h * scale
+        c.x(0.0),
+        c.y(h),
+        w * c.scale,
+        h * c.scale
     );
+}
 
-    // Corridors first, under everything: the union of light boxes reads as the free channel.
+/// The corridors, first so they lie under everything: the union of light boxes reads as the
+/// free channel. A box repeated from the sample before is drawn once.
+fn corridors(s: &mut String, plan: &Plan, c: &Canvas) {
     let _ = writeln!(
         s,
         r##"<g fill="#2ca02c" fill-opacity="0.06" stroke="#2ca02c" stroke-opacity="0.45" stroke-width="0.8">"##
     );
     for d in &plan.drones {
         let mut last = None;
-        for c in &d.corridors {
-            if last == Some(c) {
+        for b in &d.corridors {
+            if last == Some(b) {
                 continue;
             }
-            last = Some(c);
+            last = Some(b);
             let _ = writeln!(
                 s,
                 r#"<rect x="{:.2}" y="{:.2}" width="{:.2}" height="{:.2}"/>"#,
-                x(c.min.x),
-                y(c.max.y),
-                (c.max.x - c.min.x) * scale,
-                (c.max.y - c.min.y) * scale
+                c.x(b.min.x),
+                c.y(b.max.y),
+                (b.max.x - b.min.x) * c.scale,
+                (b.max.y - b.min.y) * c.scale
             );
         }
     }
     let _ = writeln!(s, "</g>");
+}
 
+/// The map's circles and rectangles.
+fn obstacles(s: &mut String, plan: &Plan, c: &Canvas) {
     let _ = writeln!(s, r##"<g fill="#7f7f7f" stroke="#404040">"##);
-    for c in &plan.map.circles {
+    for o in &plan.map.circles {
         let _ = writeln!(
             s,
             r#"<circle cx="{:.2}" cy="{:.2}" r="{:.2}"/>"#,
-            x(c.center[0]),
-            y(c.center[1]),
-            c.radius * scale
+            c.x(o.center[0]),
+            c.y(o.center[1]),
+            o.radius * c.scale
         );
     }
     for r in &plan.map.rects {
         let _ = writeln!(
             s,
             r#"<rect x="{:.2}" y="{:.2}" width="{:.2}" height="{:.2}"/>"#,
-            x(r.min[0]),
-            y(r.max[1]),
-            (r.max[0] - r.min[0]) * scale,
-            (r.max[1] - r.min[1]) * scale
+            c.x(r.min[0]),
+            c.y(r.max[1]),
+            (r.max[0] - r.min[0]) * c.scale,
+            (r.max[1] - r.min[1]) * c.scale
         );
     }
     let _ = writeln!(s, "</g>");
+}
 
+/// Every UAV's searched path in its colour (faded under flown paths), with a dot at its
+/// start and a square at its goal.
+fn uav_paths(s: &mut String, plan: &Plan, c: &Canvas, flown: bool) {
     for (n, d) in plan.drones.iter().enumerate() {
         let colour = COLOURS[n % COLOURS.len()];
         let points: Vec<String> = d
             .path
             .iter()
-            .map(|p| format!("{:.2},{:.2}", x(p[0]), y(p[1])))
+            .map(|p| format!("{:.2},{:.2}", c.x(p[0]), c.y(p[1])))
             .collect();
         let _ = writeln!(
             s,
-            r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="{stroke:.1}" stroke-linejoin="round" opacity="{}"/>"#,
+            r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="{:.1}" stroke-linejoin="round" opacity="{}"/>"#,
             points.join(" "),
-            if flown.is_empty() { "0.9" } else { "0.35" }
+            c.stroke,
+            if flown { "0.35" } else { "0.9" }
         );
         if let (Some(a), Some(b)) = (d.path.first(), d.path.last()) {
             let _ = writeln!(
                 s,
                 r##"<circle cx="{:.2}" cy="{:.2}" r="4" fill="{colour}" stroke="#000" stroke-width="0.8"/>"##,
-                x(a[0]),
-                y(a[1])
+                c.x(a[0]),
+                c.y(a[1])
             );
             let _ = writeln!(
                 s,
                 r##"<rect x="{:.2}" y="{:.2}" width="8" height="8" fill="{colour}" stroke="#000" stroke-width="0.8"/>"##,
-                x(b[0]) - 4.0,
-                y(b[1]) - 4.0
+                c.x(b[0]) - 4.0,
+                c.y(b[1]) - 4.0
             );
         }
     }
+}
 
+/// The formation center's path, dashed, and its heading ω at a few samples as short arrows.
+fn center_path(s: &mut String, plan: &Plan, c: &Canvas) {
     let centre: Vec<String> = plan
         .center
         .iter()
-        .map(|p| format!("{:.2},{:.2}", x(p.x), y(p.y)))
+        .map(|p| format!("{:.2},{:.2}", c.x(p.x), c.y(p.y)))
         .collect();
     let _ = writeln!(
         s,
         r##"<polyline points="{}" fill="none" stroke="#d62728" stroke-width="{:.1}" stroke-dasharray="8 5"/>"##,
         centre.join(" "),
-        stroke + 0.5
+        c.stroke + 0.5
     );
-    // The formation's heading ω at a few samples: short arrows off the center path.
     let every = (plan.center.len() / 10).max(1);
     for p in plan.center.iter().step_by(every) {
-        let (tx, ty) = (x(p.x), y(p.y));
-        let (c, s_) = (p.heading.cos(), -p.heading.sin());
+        let (tx, ty) = (c.x(p.x), c.y(p.y));
+        // Pixel y points down.
+        let (cos, sin) = (p.heading.cos(), -p.heading.sin());
         let len = 16.0;
         let _ = writeln!(
             s,
             r##"<path d="M{tx:.1},{ty:.1} l{:.1},{:.1}" stroke="#7a0000" stroke-width="1.5"/>"##,
-            len * c,
-            len * s_
+            len * cos,
+            len * sin
         );
         let _ = writeln!(
             s,
             r##"<path d="M{:.1},{:.1} l{:.1},{:.1} M{:.1},{:.1} l{:.1},{:.1}" stroke="#7a0000" stroke-width="1.5"/>"##,
-            tx + len * c,
-            ty + len * s_,
-            -5.0 * c + 3.5 * s_,
-            -5.0 * s_ - 3.5 * c,
-            tx + len * c,
-            ty + len * s_,
-            -5.0 * c - 3.5 * s_,
-            -5.0 * s_ + 3.5 * c
+            tx + len * cos,
+            ty + len * sin,
+            -5.0 * cos + 3.5 * sin,
+            -5.0 * sin - 3.5 * cos,
+            tx + len * cos,
+            ty + len * sin,
+            -5.0 * cos - 3.5 * sin,
+            -5.0 * sin + 3.5 * cos
         );
     }
+}
 
+/// Each flown path solid, in the colour of its drone of the plan (paths of drones the plan
+/// does not hold are left out).
+fn flown_paths(s: &mut String, plan: &Plan, c: &Canvas, flown: &[FlownPath<'_>]) {
     for f in flown {
         let Some(n) = plan.drones.iter().position(|d| d.id == f.id) else {
             continue;
@@ -180,8 +256,8 @@ pub fn render_over(plan: &Plan, caption: Option<&str>, flown: &[FlownPath<'_>]) 
                 d,
                 "{}{:.1},{:.1}",
                 if k == 0 { "M" } else { " L" },
-                x(p[0]),
-                y(p[1])
+                c.x(p[0]),
+                c.y(p[1])
             );
         }
         if !d.is_empty() {
@@ -189,48 +265,52 @@ pub fn render_over(plan: &Plan, caption: Option<&str>, flown: &[FlownPath<'_>]) 
                 s,
                 r#"<path class="flown" id="flown-{}" d="{d}" fill="none" stroke="{colour}" stroke-width="{:.1}" stroke-linejoin="round"/>"#,
                 f.id,
-                stroke + 0.5
+                c.stroke + 0.5
             );
         }
     }
+}
 
-    // Legend.
-    let mut ly = margin + h * scale + 22.0;
+/// The legend strip below the map: center path, corridors, the plan's name and horizon,
+/// then one swatch per UAV, eight to a row.
+fn legend(s: &mut String, plan: &Plan, c: &Canvas, flown: bool) {
+    let m = c.margin;
+    let ly = c.below() + 22.0;
     let _ = writeln!(
         s,
         r##"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="#d62728" stroke-width="2.5" stroke-dasharray="8 5"/><text x="{:.1}" y="{:.1}">center path (arrows: heading ω)</text>"##,
-        margin,
-        margin + 30.0,
-        margin + 36.0,
+        m,
+        m + 30.0,
+        m + 36.0,
         ly + 4.0
     );
     let _ = writeln!(
         s,
         r##"<rect x="{:.1}" y="{:.1}" width="24" height="12" fill="#2ca02c" fill-opacity="0.15" stroke="#2ca02c"/><text x="{:.1}" y="{:.1}">safe corridors</text>"##,
-        margin + 290.0,
+        m + 290.0,
         ly - 6.0,
-        margin + 320.0,
+        m + 320.0,
         ly + 4.0
     );
     let _ = writeln!(
         s,
         r#"<text x="{:.1}" y="{:.1}">{} · L = {} · Δt = {} s · ● start ■ goal{}</text>"#,
-        margin + 440.0,
+        m + 440.0,
         ly + 4.0,
         escape(&plan.scenario),
         plan.horizon(),
         plan.dt,
-        if flown.is_empty() {
-            ""
-        } else {
+        if flown {
             " · solid: flown, faint: planned"
+        } else {
+            ""
         }
     );
     for (row, chunk) in plan.drones.chunks(8).enumerate() {
-        ly = margin + h * scale + 46.0 + 24.0 * row as f64;
+        let ly = c.below() + 46.0 + 24.0 * row as f64;
         for (col, d) in chunk.iter().enumerate() {
             let colour = COLOURS[(row * 8 + col) % COLOURS.len()];
-            let lx = margin + 100.0 * col as f64;
+            let lx = m + 100.0 * col as f64;
             let _ = writeln!(
                 s,
                 r#"<line x1="{lx:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{colour}" stroke-width="3"/><text x="{:.1}" y="{:.1}">UAV {}</text>"#,
@@ -241,17 +321,6 @@ pub fn render_over(plan: &Plan, caption: Option<&str>, flown: &[FlownPath<'_>]) 
             );
         }
     }
-    if let Some(c) = caption {
-        let _ = writeln!(
-            s,
-            r##"<text x="{:.1}" y="{:.1}" fill="#444">{}</text>"##,
-            margin,
-            margin - 6.0,
-            escape(c)
-        );
-    }
-    s.push_str("</svg>\n");
-    s
 }
 
 /// `t` with the characters XML reserves in text escaped.
