@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use anyhow::{Context as _, bail};
 use mocap::axes::{self, UpAxis};
-use mocap::client::{ClientConfig, ClientStatus, NatNetClient, Transport};
+use mocap::client::{ClientConfig, ClientStatus, NatNetClient, ServerSummary, Transport};
 use mocap::frame::{BodyRef, MocapFrame, PoseTable};
 use mocap::natnet::{self, Version};
 use mocap::record::{MocapRecorder, RecordingInfo};
@@ -216,6 +216,47 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
             "note: --bitstream only takes effect with --unicast; NatNet multicast has one version"
         );
     }
+    let clock: Arc<dyn Clock> = SystemClock::shared();
+    let mut client = NatNetClient::start(client_config(&args), clock.clone()).await?;
+    let server = client.wait_connected(connect_timeout).await?;
+    print_connection(&args, &client, &server);
+    let mut recorder = match &args.record {
+        Some(path) => Some(open_recorder(path, &args, &client, &server)?),
+        None => None,
+    };
+    let listened = listen(
+        &args,
+        &mut client,
+        &server,
+        clock.as_ref(),
+        (interval, stop_after),
+        recorder.as_mut(),
+    )
+    .await?;
+    print_summary(&client.status(), &listened);
+    if let (Some(rec), Some(path)) = (recorder, &args.record) {
+        let frames = rec.frames();
+        rec.finish()
+            .with_context(|| format!("finishing the recording {}", path.display()))?;
+        println!("recorded {frames} frames to {}", path.display());
+    }
+    for (body, _) in &listened.checks {
+        println!("up-axis check: {body} was never tracked");
+    }
+    if listened.total == 0 && listened.end_reason != "interrupted" {
+        let mode = match client.status().transport {
+            Some(Transport::Multicast { group, .. }) => format!("multicast to {group}"),
+            Some(Transport::Unicast) => "unicast".to_owned(),
+            None => "an unknown mode".to_owned(),
+        };
+        eprintln!("no frame received: the server streams {mode}");
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The client's settings from the command line.
+fn client_config(args: &ListenArgs) -> ClientConfig {
     let transport = if args.unicast {
         Transport::Unicast
     } else {
@@ -224,7 +265,7 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
             interface: args.interface,
         }
     };
-    let config = ClientConfig {
+    ClientConfig {
         command_port: args.command_port,
         data_port: args.data_port,
         local_address: args.local,
@@ -232,10 +273,11 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
         bitstream: args.bitstream,
         up_axis: args.up_axis,
         ..ClientConfig::new(args.server)
-    };
-    let clock: Arc<dyn Clock> = SystemClock::shared();
-    let mut client = NatNetClient::start(config, clock.clone()).await?;
-    let server = client.wait_connected(connect_timeout).await?;
+    }
+}
+
+/// What the server said it is, and how its frames reach this client.
+fn print_connection(args: &ListenArgs, client: &NatNetClient, server: &ServerSummary) {
     println!(
         "server: {} {} at {}, NatNet {}{}",
         server.application,
@@ -265,30 +307,56 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
         "up axis: taking the server to stream {} (--up-axis), shown Z-up (SI, metres)",
         args.up_axis
     );
+}
 
-    let mut recorder = match &args.record {
-        Some(path) => {
-            let info = RecordingInfo::default()
-                .with("source", "natnet")
-                .with(
-                    "server",
-                    format!("{} {}", server.application, server.app_version),
-                )
-                .with("server_address", client.server().to_string())
-                .with("natnet_version", server.natnet_version.to_string())
-                .with("up_axis_streamed", args.up_axis.name())
-                .with(
-                    "recorded_by",
-                    concat!("formation-gs ", env!("CARGO_PKG_VERSION")),
-                );
-            let recorder = MocapRecorder::create(path, &info)
-                .with_context(|| format!("cannot record to {}", path.display()))?;
-            println!("recording to {}", path.display());
-            Some(recorder)
-        }
-        None => None,
-    };
+/// An MCAP recorder at `path` whose metadata names the server and the session.
+fn open_recorder(
+    path: &std::path::Path,
+    args: &ListenArgs,
+    client: &NatNetClient,
+    server: &ServerSummary,
+) -> anyhow::Result<FileRecorder> {
+    let info = RecordingInfo::default()
+        .with("source", "natnet")
+        .with(
+            "server",
+            format!("{} {}", server.application, server.app_version),
+        )
+        .with("server_address", client.server().to_string())
+        .with("natnet_version", server.natnet_version.to_string())
+        .with("up_axis_streamed", args.up_axis.name())
+        .with(
+            "recorded_by",
+            concat!("formation-gs ", env!("CARGO_PKG_VERSION")),
+        );
+    let recorder = MocapRecorder::create(path, &info)
+        .with_context(|| format!("cannot record to {}", path.display()))?;
+    println!("recording to {}", path.display());
+    Ok(recorder)
+}
 
+/// A recording written to a file.
+type FileRecorder = MocapRecorder<std::io::BufWriter<std::fs::File>>;
+
+/// How a listening session ended.
+struct Listened {
+    end_reason: &'static str,
+    /// Frames received.
+    total: u64,
+    /// The height checks whose body was never tracked.
+    checks: Vec<(BodyRef, f64)>,
+}
+
+/// Receives frames (recording each, running the height checks) and prints the status every
+/// `interval`, until the stream ends, the frame count or `stop_after` is reached, or Ctrl-C.
+async fn listen(
+    args: &ListenArgs,
+    client: &mut NatNetClient,
+    server: &ServerSummary,
+    clock: &dyn Clock,
+    (interval, stop_after): (Duration, Option<Duration>),
+    mut recorder: Option<&mut FileRecorder>,
+) -> anyhow::Result<Listened> {
     let started = clock.now();
     let mut table = PoseTable::new();
     let mut printed_bodies = 0usize;
@@ -308,7 +376,7 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
                 let Some(frame) = frame? else { break };
                 let now = clock.now();
                 table.update(&frame, now);
-                if let Some(rec) = recorder.as_mut() {
+                if let Some(rec) = recorder.as_deref_mut() {
                     rec.write_frame(&frame).context("writing the recording")?;
                 }
                 check_heights(&mut checks, &frame, args.up_axis);
@@ -348,11 +416,20 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
             }
         }
     }
-    let status = client.status();
+    Ok(Listened {
+        end_reason,
+        total,
+        checks,
+    })
+}
+
+/// The session's counts: frames, losses, decode errors, and why latency is unknown.
+fn print_summary(status: &ClientStatus, listened: &Listened) {
     let s = &status.stats;
     println!(
-        "{end_reason}: {} frames, {} missed in {} gaps, {} duplicates, {} late, {} restarts, \
+        "{}: {} frames, {} missed in {} gaps, {} duplicates, {} late, {} restarts, \
          {} undecodable packets, {} silent stream losses, {} undecodable streams",
+        listened.end_reason,
         s.frames,
         s.missed_frames,
         s.gaps,
@@ -369,25 +446,6 @@ async fn run_listen(args: ListenArgs) -> anyhow::Result<ExitCode> {
     if let Some(why) = &status.latency_unknown {
         println!("latency unknown: {why}");
     }
-    if let (Some(rec), Some(path)) = (recorder, &args.record) {
-        let frames = rec.frames();
-        rec.finish()
-            .with_context(|| format!("finishing the recording {}", path.display()))?;
-        println!("recorded {frames} frames to {}", path.display());
-    }
-    for (body, _) in &checks {
-        println!("up-axis check: {body} was never tracked");
-    }
-    if total == 0 && end_reason != "interrupted" {
-        let mode = match status.transport {
-            Some(Transport::Multicast { group, .. }) => format!("multicast to {group}"),
-            Some(Transport::Unicast) => "unicast".to_owned(),
-            None => "an unknown mode".to_owned(),
-        };
-        eprintln!("no frame received: the server streams {mode}");
-        return Ok(ExitCode::from(1));
-    }
-    Ok(ExitCode::SUCCESS)
 }
 
 /// Runs each pending height check on its body's first valid pose, then drops it.
