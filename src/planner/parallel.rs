@@ -1,7 +1,6 @@
 //! Maps over indices on scoped worker threads: the planner's per-UAV work (swarm-A* paths,
 //! corridors, each round's QPs) is independent from one UAV to the next.
 
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Worker threads for `items` items: `requested`, or one per available core when it is 0,
@@ -30,39 +29,11 @@ pub fn map_with<S, T: Send>(
     init: impl Fn() -> S + Sync,
     f: impl Fn(&mut S, usize) -> T + Sync,
 ) -> Vec<T> {
-    if threads <= 1 || n <= 1 {
-        let mut state = init();
-        return (0..n).map(|i| f(&mut state, i)).collect();
-    }
-    let next = AtomicUsize::new(0);
-    let mut out: Vec<Option<T>> = (0..n).map(|_| None).collect();
-    std::thread::scope(|scope| {
-        let workers: Vec<_> = (0..threads.min(n))
-            .map(|_| {
-                let (init, f, next) = (&init, &f, &next);
-                scope.spawn(move || {
-                    let mut state = init();
-                    std::iter::from_fn(|| {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        (i < n).then(|| (i, f(&mut state, i)))
-                    })
-                    .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        for w in workers {
-            match w.join() {
-                Ok(done) => {
-                    for (i, r) in done {
-                        out[i] = Some(r);
-                    }
-                }
-                Err(panic) => std::panic::resume_unwind(panic),
-            }
-        }
-    });
-    // Every index was taken by exactly one worker, and every worker joined.
-    out.into_iter().flatten().collect()
+    // Every index is taken by exactly one worker, so every slot is filled.
+    take(n, threads, init, |state, i| Some((i, f(state, i))))
+        .into_iter()
+        .flatten()
+        .collect()
 }
 
 /// `f` of every index in `order` (a permutation of 0..n) on `threads` scoped threads, taken
@@ -77,47 +48,77 @@ pub fn try_map<T: Send, E: Send>(
     threads: usize,
     f: impl Fn(usize) -> Result<T, E> + Sync,
 ) -> Result<Vec<T>, E> {
-    let n = order.len();
-    let next = AtomicUsize::new(0);
     let failed = AtomicUsize::new(usize::MAX);
-    let out: Mutex<Vec<Option<Result<T, E>>>> = Mutex::new((0..n).map(|_| None).collect());
-    let work = || {
-        loop {
-            let taken = next.fetch_add(1, Ordering::Relaxed);
-            let Some(&i) = order.get(taken) else { break };
+    let slots = take(
+        order.len(),
+        threads,
+        || (),
+        |(), taken| {
+            let i = order[taken];
             if i > failed.load(Ordering::Relaxed) {
-                continue;
+                return None;
             }
             let r = f(i);
             if r.is_err() {
                 failed.fetch_min(i, Ordering::Relaxed);
             }
-            // A worker that panicked cannot have left the vector half-written: a slot is
-            // written whole under the lock.
-            let mut slots = out.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-            if let Some(slot) = slots.get_mut(i) {
+            Some((i, r))
+        },
+    );
+    // Below the lowest failure every slot is filled, so collecting stops at that failure;
+    // past it, the skipped slots are empty.
+    slots.into_iter().flatten().collect()
+}
+
+/// The workers of [`map_with`] and [`try_map`]: `threads` scoped threads take the numbers
+/// 0..n in turn, each with its own state from `init`; `f` of a number is the slot it fills
+/// and what goes in it, or None to leave it. Returns the n slots; a worker's panic is
+/// raised again here.
+fn take<S, T: Send>(
+    n: usize,
+    threads: usize,
+    init: impl Fn() -> S + Sync,
+    f: impl Fn(&mut S, usize) -> Option<(usize, T)> + Sync,
+) -> Vec<Option<T>> {
+    let mut out: Vec<Option<T>> = (0..n).map(|_| None).collect();
+    let mut fill = |done: Vec<(usize, T)>| {
+        for (i, r) in done {
+            if let Some(slot) = out.get_mut(i) {
                 *slot = Some(r);
             }
         }
     };
-    let threads = threads.clamp(1, n.max(1));
-    if threads == 1 {
-        work();
-    } else {
-        std::thread::scope(|scope| {
-            let workers: Vec<_> = (0..threads).map(|_| scope.spawn(work)).collect();
-            for w in workers {
-                if let Err(panic) = w.join() {
-                    std::panic::resume_unwind(panic);
-                }
-            }
-        });
+    if threads <= 1 || n <= 1 {
+        let mut state = init();
+        fill((0..n).filter_map(|i| f(&mut state, i)).collect());
+        return out;
     }
-    let slots = out
-        .into_inner()
-        .unwrap_or_else(|poisoned| poisoned.into_inner());
-    // Below the lowest failure every slot was filled; past it, the skipped ones are empty.
-    slots.into_iter().flatten().collect()
+    let next = AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads.min(n))
+            .map(|_| {
+                let (init, f, next) = (&init, &f, &next);
+                scope.spawn(move || {
+                    let mut state = init();
+                    let mut done = Vec::new();
+                    loop {
+                        let taken = next.fetch_add(1, Ordering::Relaxed);
+                        if taken >= n {
+                            break done;
+                        }
+                        done.extend(f(&mut state, taken));
+                    }
+                })
+            })
+            .collect();
+        for w in workers {
+            match w.join() {
+                Ok(done) => fill(done),
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+    });
+    out
 }
 
 #[cfg(test)]

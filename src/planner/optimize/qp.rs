@@ -114,6 +114,11 @@ impl Layout {
         }
     }
 
+    /// The number of samples, q^0 … q^L.
+    pub(super) fn samples(&self) -> usize {
+        self.last + 1
+    }
+
     /// The number of state columns (the slacks come after them).
     pub(super) fn columns(&self) -> usize {
         2 * self.last.saturating_sub(2)

@@ -37,8 +37,6 @@ struct UavSolution {
     iterations: u32,
     /// The objective's value, with the constant the QP leaves out.
     objective: f64,
-    /// How long it took, for the next round's order ([`slowest_first`]).
-    seconds: f64,
 }
 
 type Solved = Result<UavSolution, OptimizeError>;
@@ -122,12 +120,11 @@ pub(super) fn solve(
         } else {
             1.0
         };
-        for (i, solution) in solved.into_iter().enumerate() {
+        for (i, (solution, took)) in solved.into_iter().enumerate() {
             let UavSolution {
                 mut x,
                 iterations,
                 objective: value,
-                seconds: took,
             } = solution;
             seconds[i] = took;
             objective += value;
@@ -244,19 +241,17 @@ const MARGIN_GROWTH: f64 = 1.25;
 const MARGIN_CHECKED_FROM: u32 = 2;
 
 /// Solves every UAV's QP of one round on `threads` threads, taking them in `order`.
-/// Results in drone order, each with the seconds it took; or the error of the first UAV (in
-/// drone order) whose QP fails, without solving the later ones not yet started.
+/// Results in drone order, each with the seconds it took (for the next round's order,
+/// [`slowest_first`]); or the error of the first UAV (in drone order) whose QP fails,
+/// without solving the later ones not yet started.
 fn run_round(
     round: &Round,
     order: &[usize],
     threads: usize,
-) -> Result<Vec<UavSolution>, OptimizeError> {
+) -> Result<Vec<(UavSolution, f64)>, OptimizeError> {
     parallel::try_map(order, threads, |i| {
         let t = std::time::Instant::now();
-        solve_uav(round, i).map(|s| UavSolution {
-            seconds: t.elapsed().as_secs_f64(),
-            ..s
-        })
+        solve_uav(round, i).map(|s| (s, t.elapsed().as_secs_f64()))
     })
 }
 
@@ -323,7 +318,7 @@ fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
     let all_accel = hit.iter().filter(|h| h.0).count() > WATCH_MANY;
     // Which samples lie within the window of a violated row, per kind (acceleration,
     // corridor): one pass over the hits instead of one per row.
-    let samples = qp.layout.columns() / 2 + 3;
+    let samples = qp.layout.samples();
     let mut near_hit = [vec![false; samples], vec![false; samples]];
     for &(accel, k) in &hit {
         let marks = &mut near_hit[usize::from(accel)];
@@ -411,7 +406,6 @@ fn solve_uav(round: &Round, i: usize) -> Solved {
             x: reference.clone(),
             iterations: 0,
             objective: full.objective(reference),
-            seconds: 0.0,
         });
     }
     let mut keep = watched_rows(&full, reference, problem.a_max);
@@ -456,7 +450,6 @@ fn solve_uav(round: &Round, i: usize) -> Solved {
                 x: s.solution.x.clone(),
                 iterations,
                 objective: s.solution.obj_val + full.constant,
-                seconds: 0.0,
             });
         }
     }
