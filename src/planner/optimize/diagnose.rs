@@ -181,7 +181,7 @@ pub(super) fn explain_infeasible(
             },
         ),
         RowKind::Corridor { k } => (k, Violation::Corridor { by: by.max(0.0) }),
-        RowKind::Separation { j, k } => (
+        RowKind::Separation { j, k } | RowKind::FarSeparation { j, k } => (
             k,
             Violation::Separation {
                 other: problem.drones[j].id,

@@ -92,6 +92,7 @@ fn solve_one(
                     n: nrm,
                     other: vec2(traj[kk].p),
                     distance: problem.separation_target(),
+                    far: false,
                 });
             }
         }

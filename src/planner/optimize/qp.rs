@@ -180,9 +180,22 @@ impl Layout {
 /// What an inequality row of the QP stands for, for diagnostics.
 #[derive(Debug, Clone, Copy)]
 pub(super) enum RowKind {
-    Accel { k: usize, d: usize },
-    Corridor { k: usize },
-    Separation { j: usize, k: usize },
+    Accel {
+        k: usize,
+        d: usize,
+    },
+    Corridor {
+        k: usize,
+    },
+    Separation {
+        j: usize,
+        k: usize,
+    },
+    /// A far pair's separation row ([`HalfPlane::far`]).
+    FarSeparation {
+        j: usize,
+        k: usize,
+    },
     Slack,
 }
 
@@ -231,42 +244,102 @@ impl Qp {
         value
     }
 
-    /// The same QP with only the rows `keep` marks (the columns and the cost unchanged).
-    pub(super) fn with_rows(&self, keep: &[bool]) -> Qp {
+    /// The same QP with only the rows `keep` marks, and without the slack columns that
+    /// only rows left out use (with their rows σ ≥ 0): a separation row left out costs
+    /// nothing, where its slack would otherwise still widen every factorization.
+    pub(super) fn with_rows(&self, keep: &[bool]) -> Reduced {
+        let n_state = self.layout.columns();
+        // A slack column stays when a kept row other than its σ ≥ 0 uses it.
+        let mut columns: Vec<usize> = (0..n_state).collect();
+        let mut rows = keep.to_vec();
+        for col in n_state..self.a.n {
+            let entries = self.a.colptr[col]..self.a.colptr[col + 1];
+            let used = entries.clone().any(|idx| {
+                let r = self.a.rowval[idx];
+                keep[r] && !matches!(self.kinds[r], RowKind::Slack)
+            });
+            if used {
+                columns.push(col);
+            } else {
+                for idx in entries {
+                    rows[self.a.rowval[idx]] = false;
+                }
+            }
+        }
+        let mut column_index = vec![usize::MAX; self.a.n];
+        for (new, &old) in columns.iter().enumerate() {
+            column_index[old] = new;
+        }
         let mut index = vec![usize::MAX; self.b.len()];
         let mut b = Vec::new();
         let mut kinds = Vec::new();
-        for (r, _) in keep.iter().enumerate().filter(|(_, k)| **k) {
+        for (r, _) in rows.iter().enumerate().filter(|(_, k)| **k) {
             index[r] = b.len();
             b.push(self.b[r]);
             kinds.push(self.kinds[r]);
         }
-        let mut colptr = Vec::with_capacity(self.a.n + 1);
-        let mut rowval = Vec::new();
-        let mut nzval = Vec::new();
-        colptr.push(0);
-        for col in 0..self.a.n {
-            for idx in self.a.colptr[col]..self.a.colptr[col + 1] {
-                let r = index[self.a.rowval[idx]];
-                if r != usize::MAX {
-                    rowval.push(r);
-                    nzval.push(self.a.nzval[idx]);
-                }
-            }
-            colptr.push(rowval.len());
-        }
-        let rows = b.len();
-        Qp {
-            p: self.p.clone(),
-            c: self.c.clone(),
-            a: CscMatrix::new(rows, self.a.n, colptr, rowval, nzval),
+        let n_rows = b.len();
+        let qp = Qp {
+            p: submatrix(&self.p, &columns, &column_index, columns.len()),
+            c: columns.iter().map(|&c| self.c[c]).collect(),
+            a: submatrix(&self.a, &columns, &index, n_rows),
             b,
-            cones: vec![NonnegativeConeT(rows)],
+            cones: vec![NonnegativeConeT(n_rows)],
             kinds,
             constant: self.constant,
             layout: self.layout,
+        };
+        Reduced {
+            qp,
+            columns,
+            full: self.a.n,
         }
     }
+}
+
+/// A QP with rows and slack columns left out ([`Qp::with_rows`]).
+pub(super) struct Reduced {
+    pub(super) qp: Qp,
+    /// The whole QP's column of each of this one's.
+    columns: Vec<usize>,
+    /// The whole QP's number of columns.
+    full: usize,
+}
+
+impl Reduced {
+    /// A solution of this QP as one of the whole QP's columns (the slacks left out at 0).
+    pub(super) fn whole(&self, x: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.full];
+        for (&c, &v) in self.columns.iter().zip(x) {
+            out[c] = v;
+        }
+        out
+    }
+}
+
+/// The `columns` of `m` (in that order), its rows renumbered by `rows` (usize::MAX: left
+/// out) into `n_rows`.
+fn submatrix(
+    m: &CscMatrix<f64>,
+    columns: &[usize],
+    rows: &[usize],
+    n_rows: usize,
+) -> CscMatrix<f64> {
+    let mut colptr = Vec::with_capacity(columns.len() + 1);
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    colptr.push(0);
+    for &col in columns {
+        for idx in m.colptr[col]..m.colptr[col + 1] {
+            let r = rows[m.rowval[idx]];
+            if r != usize::MAX {
+                rowval.push(r);
+                nzval.push(m.nzval[idx]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(n_rows, columns.len(), colptr, rowval, nzval)
 }
 
 /// Sparse triplets → CSC, summing duplicates and keeping explicit zeros (so the
@@ -561,7 +634,12 @@ fn plane_rows(layout: &Layout, planes: &[HalfPlane], ineq: &mut Inequalities) {
     for h in planes {
         let e = Affine::sum(&[(-h.n.x, &layout.q(h.k, 0)), (-h.n.y, &layout.q(h.k, 1))]);
         let rhs = -(h.distance + MARGIN_DISTANCE) - h.n.dot(&h.other);
-        ineq.push(&e, rhs, RowKind::Separation { j: h.j, k: h.k }, true);
+        let kind = if h.far {
+            RowKind::FarSeparation { j: h.j, k: h.k }
+        } else {
+            RowKind::Separation { j: h.j, k: h.k }
+        };
+        ineq.push(&e, rhs, kind, true);
     }
 }
 

@@ -19,6 +19,9 @@ pub(super) struct HalfPlane {
     pub n: Vec2,
     pub other: Vec2,
     pub distance: f64,
+    /// A plane of round 1's wide split between a far pair ([`super::split::split_planes`]):
+    /// a solve leaves it out until its solution crosses it.
+    pub far: bool,
 }
 
 /// The candidate intervals (j, k) whose relative segment in `iterate` comes within

@@ -1,10 +1,11 @@
 //! The simultaneous scheme: rounds in which every UAV solves its QP at once, against the
 //! other UAVs' trajectories of the round before (the first round against the searched
-//! paths), with each close pair's separation split between the two
+//! paths), with each close pair's separation split between the two, and in the first
+//! round the formation's neighbours held apart too
 //! ([`split_planes`](super::split::split_planes)). A round's QPs are independent, so
 //! they run on scoped worker threads, one per core. Each QP is first solved without the
-//! bound rows that have room to spare at the UAV's previous trajectory, then checked
-//! against all of them ([`WATCH_ACCEL`]). A UAV whose inputs did not move keeps its
+//! bound rows that have room to spare at the UAV's previous trajectory (and the far
+//! pairs' rows), then checked against all of them ([`WATCH_ACCEL`]). A UAV whose inputs did not move keeps its
 //! trajectory when that satisfies its new QP ([`Round::idle`]).
 //!
 //! From round [`MARGIN_CHECKED_FROM`] on, when the problem names its obstacles, each round
@@ -80,13 +81,16 @@ pub(super) fn solve(
     let mut seconds = vec![0.0; n_uav];
     let mut round = 0u32;
     let mut last_objective = f64::INFINITY;
+    let first_reach = FIRST_ROUND_REACH * neighbour_spacing(&problem.shape);
     loop {
         let threshold = problem.separation_target() + settings.candidate_margin;
+        let reach = threshold + if round == 0 { first_reach } else { 0.0 };
         let planes = split_planes(
             &problem,
             &boxes,
             &positions,
             threshold,
+            reach,
             &mut normals,
             threads,
         );
@@ -112,7 +116,9 @@ pub(super) fn solve(
             planes: &planes,
             references: &references,
         };
+        let started = std::time::Instant::now();
         let solved = run_round(&round_data, &slowest_first(&seconds), threads)?;
+        let ms = started.elapsed().as_secs_f64() * 1e3;
         round += 1;
         let mut objective = 0.0;
         let step = if round > DAMPED_FROM {
@@ -161,6 +167,7 @@ pub(super) fn solve(
             margin = problem.flight_margin,
             deviation,
             idle = idle.iter().filter(|&&b| b).count(),
+            ms,
             "simultaneous round"
         );
         let settled =
@@ -198,6 +205,31 @@ pub(super) fn solve(
             fixed = fixed_parts(&problem, &boxes, &positions, threads);
         }
     }
+}
+
+/// Round 1 also splits the far pairs whose searched paths come within the candidate
+/// distance plus this many formation spacings ([`neighbour_spacing`]): the formation's
+/// neighbours ([`split_planes`]). Without it the scheme comparison's hardest map settles
+/// 5.7 % above the priority order's objective, with it 2.5 % below; 1.5 spacings (a
+/// square grid's diagonals too) does as well there and on swarm16, but costs swarm50 both
+/// time and objective.
+const FIRST_ROUND_REACH: f64 = 1.0;
+
+/// The largest distance from a UAV of the formation to its nearest other, m.
+fn neighbour_spacing(shape: &[Vec2]) -> f64 {
+    shape
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            shape
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, b)| (a - b).norm())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .filter(|d| d.is_finite())
+        .fold(0.0, f64::max)
 }
 
 /// `x` a `step` of the way from the previous state (all of it without one).
@@ -269,6 +301,13 @@ const WATCH_ACCEL: f64 = 0.5;
 const WATCH_DISTANCE: f64 = 1.0;
 /// See [`WATCH_ACCEL`], samples.
 const WATCH_WINDOW: usize = 3;
+/// The window for the far pairs' separation rows ([`RowKind::FarSeparation`]), samples:
+/// they are left out of the first solve however little room they have (the previous
+/// positions keep them by construction, and only some of the many a wide split makes
+/// ever bind), and where a solution crosses one, every such row within this many samples
+/// is added (the pair passes through each other over several; with the bound rows'
+/// window, swarm16's round 1 took 39 solves instead of 34).
+const FAR_WINDOW: usize = 10;
 /// A solve that violates more acceleration rows left out than this strays from the
 /// reference everywhere (round 1 on swarm16, from the searched paths: 1004 rows in 23
 /// solves), so the next one keeps them all rather than a window around each: round 1's
@@ -277,11 +316,12 @@ const WATCH_MANY: usize = 30;
 /// After this many solves with rows left out, the QP is solved with all of them.
 const WATCH_SOLVES: u32 = 6;
 
-/// Whether a bound row has little room: true for the rows that are always kept.
+/// Whether a row that may be left out has little room: true for the rows always kept.
 fn tight(kind: &RowKind, room: f64, a_max: f64) -> bool {
     match kind {
         RowKind::Accel { .. } => room < WATCH_ACCEL * a_max,
         RowKind::Corridor { .. } => room < WATCH_DISTANCE,
+        RowKind::FarSeparation { .. } => room < 0.0,
         RowKind::Separation { .. } | RowKind::Slack => true,
     }
 }
@@ -299,49 +339,64 @@ fn watched_rows(qp: &Qp, x: &[f64], a_max: f64) -> Vec<bool> {
 /// row left out (and so satisfies the whole QP).
 fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
     let room = qp.slacks(x);
-    let step = |kind: &RowKind| match kind {
-        RowKind::Accel { k, .. } | RowKind::Corridor { k } => Some(*k),
-        _ => None,
-    };
-    let mut hit: Vec<(bool, usize)> = Vec::new();
+    let mut hit: Vec<(usize, usize)> = Vec::new();
     for ((&r, &kept), kind) in room.iter().zip(keep.iter()).zip(&qp.kinds) {
         if !kept
             && r < 0.0
-            && let Some(k) = step(kind)
+            && let Some(h) = watched(kind)
         {
-            hit.push((matches!(kind, RowKind::Accel { .. }), k));
+            hit.push(h);
         }
     }
     if hit.is_empty() {
         return false;
     }
-    let all_accel = hit.iter().filter(|h| h.0).count() > WATCH_MANY;
-    // Which samples lie within the window of a violated row, per kind (acceleration,
-    // corridor): one pass over the hits instead of one per row.
+    let all_accel = hit.iter().filter(|h| h.0 == ACCEL).count() > WATCH_MANY;
+    // Which samples lie within the window of a violated row, per class: one pass over the
+    // hits instead of one per row.
     let samples = qp.layout.samples();
-    let mut near_hit = [vec![false; samples], vec![false; samples]];
-    for &(accel, k) in &hit {
-        let marks = &mut near_hit[usize::from(accel)];
-        let to = (k + WATCH_WINDOW + 1).min(marks.len());
-        if let Some(window) = marks.get_mut(k.saturating_sub(WATCH_WINDOW)..to) {
+    let mut near_hit = [
+        vec![false; samples],
+        vec![false; samples],
+        vec![false; samples],
+    ];
+    for &(class, k) in &hit {
+        let marks = &mut near_hit[class];
+        let w = if class == FAR {
+            FAR_WINDOW
+        } else {
+            WATCH_WINDOW
+        };
+        let to = (k + w + 1).min(marks.len());
+        if let Some(window) = marks.get_mut(k.saturating_sub(w)..to) {
             window.fill(true);
         }
     }
     for ((kept, kind), &r) in keep.iter_mut().zip(&qp.kinds).zip(&room) {
-        if all_accel && matches!(kind, RowKind::Accel { .. }) {
+        let class = watched(kind);
+        if all_accel && class.is_some_and(|c| c.0 == ACCEL) {
             *kept = true;
             continue;
         }
-        let near = step(kind).is_some_and(|k| {
-            let accel = matches!(kind, RowKind::Accel { .. });
-            near_hit[usize::from(accel)]
-                .get(k)
-                .copied()
-                .unwrap_or(false)
-        });
+        let near = class.is_some_and(|(c, k)| near_hit[c].get(k).copied().unwrap_or(false));
         *kept |= near || tight(kind, r, a_max);
     }
     true
+}
+
+/// The classes of rows that may be left out, for [`watched`].
+const CORRIDOR: usize = 0;
+const ACCEL: usize = 1;
+const FAR: usize = 2;
+
+/// A row that may be left out: its class and sample.
+fn watched(kind: &RowKind) -> Option<(usize, usize)> {
+    match *kind {
+        RowKind::Corridor { k } => Some((CORRIDOR, k)),
+        RowKind::Accel { k, .. } => Some((ACCEL, k)),
+        RowKind::FarSeparation { k, .. } => Some((FAR, k)),
+        RowKind::Separation { .. } | RowKind::Slack => None,
+    }
 }
 
 /// What one round's QPs are built from, per UAV in drone order where a slice.
@@ -417,7 +472,8 @@ fn solve_uav(round: &Round, i: usize) -> Solved {
         if solves > WATCH_SOLVES {
             keep.fill(true);
         }
-        let qp = full.with_rows(&keep);
+        let reduced = full.with_rows(&keep);
+        let qp = &reduced.qp;
         let mut s = DefaultSolver::new(&qp.p, &qp.c, &qp.a, &qp.b, &qp.cones, solver_settings())
             .map_err(|e| OptimizeError::Input(format!("UAV {id}: {e}")))?;
         s.solve();
@@ -443,11 +499,12 @@ fn solve_uav(round: &Round, i: usize) -> Solved {
                 });
             }
         }
-        if !widen(&full, &s.solution.x, problem.a_max, &mut keep) {
+        let x = reduced.whole(&s.solution.x);
+        if !widen(&full, &x, problem.a_max, &mut keep) {
             // The stopping rule compares objectives across rounds, whose targets move, so
             // it needs the constant the QP leaves out.
             return Ok(UavSolution {
-                x: s.solution.x.clone(),
+                x,
                 iterations,
                 objective: s.solution.obj_val + full.constant,
             });
@@ -552,5 +609,104 @@ mod tests {
             .map(|p| p.y)
             .fold(f64::NEG_INFINITY, f64::max);
         assert!((1.4..=1.5).contains(&y_max), "flew at y = {y_max}");
+    }
+
+    /// [`pulled_aside`] with a second UAV flying alongside 1.2 m to the side it is pulled
+    /// to, its formation neighbour: far enough apart that no close pair is split, so
+    /// without round 1's wide split UAV 1's QP flies straight through UAV 2's path.
+    fn beside_a_neighbour() -> (FormationProblem, Vec<Vec<Option<Rect>>>) {
+        let (mut problem, boxes) = pulled_aside();
+        let n = problem.center.len();
+        let corridor = Rect::new(Vec2::new(-1.0, 0.0), Vec2::new(7.0, 3.0));
+        let path: Vec<Vec2> = problem.drones[0]
+            .path
+            .iter()
+            .map(|p| p + Vec2::new(0.0, 1.2))
+            .collect();
+        problem.shape = vec![Vec2::zeros(), Vec2::new(0.0, 1.2)];
+        problem.drones.push(DroneProblem {
+            id: 2,
+            start: path[0],
+            goal: path[n - 1],
+            path,
+            corridors: vec![corridor; n],
+        });
+        (problem, vec![boxes, vec![Some(corridor); n]])
+    }
+
+    /// UAV 1's positions when it solves round 1 with the planes split within `reach`.
+    fn round_one(
+        problem: &FormationProblem,
+        boxes: &[Vec<Option<Rect>>],
+        reach: f64,
+    ) -> (Vec<Vec2>, usize) {
+        let positions: Vec<Vec<Vec2>> = problem.drones.iter().map(|d| d.path.clone()).collect();
+        let threshold = problem.separation_target() + OptimizeSettings::default().candidate_margin;
+        let mut normals = HashMap::new();
+        let planes = split_planes(
+            problem,
+            boxes,
+            &positions,
+            threshold,
+            threshold + reach,
+            &mut normals,
+            1,
+        );
+        assert!(
+            normals.is_empty(),
+            "a wide split is not kept for the next round"
+        );
+        let layouts: Vec<Layout> = (0..2).map(|i| Layout::new(problem, i)).collect();
+        let references: Vec<Vec<f64>> = (0..2)
+            .map(|i| layouts[i].columns_at(&positions[i]))
+            .collect();
+        let fixed = fixed_parts(problem, boxes, &positions, 1);
+        let round = Round {
+            problem,
+            boxes,
+            fixed: &fixed,
+            positions: &positions,
+            planes: &planes,
+            references: &references,
+            idle: &[false, false],
+        };
+        let x = solve_uav(&round, 0).unwrap().x;
+        // Every row of the whole QP holds, the far pair's too.
+        let data = uav_data(problem, &boxes[0], &positions, 0);
+        let full = fixed[0].with_round(&data, &planes[0]);
+        let worst = full
+            .slacks(&x)
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        assert!(worst > -1e-7, "a row is violated by {worst}");
+        (layouts[0].positions(&x), planes[0].len())
+    }
+
+    #[test]
+    fn round_one_holds_a_formation_neighbour_apart_that_the_searched_paths_keep_apart() {
+        let (problem, boxes) = beside_a_neighbour();
+        let (crossing, none) = round_one(&problem, &boxes, 0.0);
+        assert_eq!(none, 0);
+        let y_max = crossing
+            .iter()
+            .map(|p| p.y)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(
+            y_max > 1.2,
+            "without the wide split it stays below its neighbour: {y_max}"
+        );
+
+        let (held, planes) = round_one(&problem, &boxes, 1.2);
+        // One plane every WIDE_STRIDE samples but the fixed ends'.
+        assert!(planes >= problem.center.len() / 4 - 2, "{planes} planes");
+        // Each keeps R_safe/2 below the midline (0.6 m) at its samples.
+        for k in (0..problem.center.len()).step_by(4) {
+            assert!(
+                held[k].y <= 0.6 - 0.5 * problem.r_safe + 1e-6,
+                "y = {} at {k}",
+                held[k].y
+            );
+        }
     }
 }

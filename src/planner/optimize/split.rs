@@ -69,6 +69,8 @@ struct Split<'a> {
     positions: &'a [Vec<Vec2>],
     blocks: Blocks,
     threshold: f64,
+    /// Pairs farther than `threshold` but within this get a wide split ([`split_planes`]).
+    reach: f64,
     /// The distance each pair is split for: R_safe's target and both sides' margins.
     r: f64,
 }
@@ -157,7 +159,7 @@ impl Split<'_> {
         for b in 0..self.blocks.count() {
             let (from, to) = (b * BLOCK, ((b + 1) * BLOCK).min(intervals));
             let split_before = previous.get(cursor).is_some_and(|&(k, _)| k < to);
-            if !split_before && self.blocks.gap(i, j, b) >= self.threshold {
+            if !split_before && self.blocks.gap(i, j, b) >= self.reach {
                 run = None;
                 continue;
             }
@@ -174,6 +176,9 @@ impl Split<'_> {
                 // threshold would let the pair trade places round after round.
                 if closest.norm() >= self.threshold && before.is_none() {
                     run = None;
+                    if k % WIDE_STRIDE == 0 && closest.norm() < self.reach {
+                        self.wide(i, j, k, &mut out);
+                    }
                     continue;
                 }
                 let n = self.direction(i, j, k, closest, run.or(before));
@@ -190,6 +195,7 @@ impl Split<'_> {
                         n,
                         other: on_line,
                         distance: half,
+                        far: false,
                     });
                     out.theirs.push(HalfPlane {
                         j: i,
@@ -197,11 +203,50 @@ impl Split<'_> {
                         n: -n,
                         other: on_line,
                         distance: half,
+                        far: false,
                     });
                 }
             }
         }
         out
+    }
+}
+
+/// A wide split holds a far pair apart at every this many samples: enough that a UAV cannot
+/// pass through its neighbour between two of them without the smoothness term noticing
+/// (every 8th and the scheme comparison's hardest map settles 1.7 % above the priority
+/// order, every 16th 7.7 %; every 4th 2.5 % below it).
+const WIDE_STRIDE: usize = 4;
+
+impl Split<'_> {
+    /// A far pair's wide split at sample k: the line through the midpoint of the two
+    /// previous positions, square to the line between them.
+    fn wide(&self, i: usize, j: usize, k: usize, out: &mut PairSplit) {
+        let (p, q) = (self.positions[i][k], self.positions[j][k]);
+        let d = p - q;
+        let dist = d.norm();
+        if dist < 1e-9 {
+            return;
+        }
+        let n = d / dist;
+        let on_line = n * (0.5 * n.dot(&(p + q)));
+        let half = 0.5 * self.problem.separation_target();
+        out.mine.push(HalfPlane {
+            j,
+            k,
+            n,
+            other: on_line,
+            distance: half,
+            far: true,
+        });
+        out.theirs.push(HalfPlane {
+            j: i,
+            k,
+            n: -n,
+            other: on_line,
+            distance: half,
+            far: true,
+        });
     }
 }
 
@@ -220,6 +265,15 @@ impl Split<'_> {
 /// R_safe apart along that n (a single-file corridor), the nearest direction that can be
 /// is taken. c_s is then the midpoint clamped to what both boxes allow.
 ///
+/// With `reach` past `threshold` (round 1), the pairs farther apart than `threshold` but
+/// within `reach` get a wide split too: at every [`WIDE_STRIDE`]th sample, each keeps R_safe/2
+/// on its side of the line through the midpoint of their previous positions, square to the
+/// line between them ([`HalfPlane::far`]). Round 1's QPs all start from the searched paths,
+/// where formation neighbours are rarely close; without it they plan neighbours through
+/// each other wherever the formation compresses, and the next round, splitting those pairs
+/// from where they collided, may hold them on the sides they crossed to. These splits are
+/// not kept for later rounds.
+///
 /// `previous` holds the directions of the last round and is updated; every interval in it
 /// is split again. The pairs are split on `threads` threads. Returns each UAV's half-planes.
 pub(super) fn split_planes(
@@ -227,6 +281,7 @@ pub(super) fn split_planes(
     boxes: &[Vec<Option<Rect>>],
     positions: &[Vec<Vec2>],
     threshold: f64,
+    reach: f64,
     previous: &mut Normals,
     threads: usize,
 ) -> Vec<Vec<HalfPlane>> {
@@ -237,6 +292,7 @@ pub(super) fn split_planes(
         positions,
         blocks: Blocks::of(positions),
         threshold,
+        reach: reach.max(threshold),
         r: problem.separation_target() + 2.0 * MARGIN_DISTANCE,
     };
     let before: &Normals = previous;
