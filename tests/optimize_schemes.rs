@@ -1,15 +1,11 @@
 //! The simultaneous scheme against the paper's priority order on random maps: wherever the
-//! ordered scheme finds trajectories, the simultaneous one does too.
+//! ordered scheme finds trajectories, the simultaneous one does too, and its objective (13a) is never more than 2 % worse (issue 14).
 //!
-//! Issue 14 asks for an objective (13a) never more than 2 % worse. That is not met yet: of
-//! the 57 maps of this seed that both schemes plan, 56 agree within 0.5 % (the simultaneous
-//! one up to 0.42 % better, at most 0.15 % worse), one is 5.73 % worse. There the formation
-//! compresses through the trees, round 1's QPs (which see no other UAV near the searched
-//! paths) plan pairs within 1 cm of each other, and round 2 splits them along directions
-//! taken from those positions, so pairs pick their sides at random; the rounds then stop at
-//! a 1 % change while still improving (with a 0.01 % rule: +2.66 % after 19 rounds). The
-//! bound asserted here is therefore 10 %, so that a regression beyond what was measured
-//! fails; the 2 % goal stays open (README, "Known limits").
+//! Of the 57 maps of this seed that both schemes plan, the simultaneous one is at most
+//! 0.15 % worse and up to 2.46 % better. The map where it is best was 5.73 % worse before
+//! round 1 held the formation's neighbours apart (`split_planes`' wide split): there the
+//! formation compresses through the trees, and round 1's QPs, seeing no other UAV near the
+//! searched paths, planned pairs within 1 cm of each other.
 
 use formation_gs::planner;
 use formation_gs::planner::optimize::{
@@ -20,7 +16,9 @@ use formation_gs::planner::trajectory::TrajectorySample;
 use formation_gs::scenario::Scenario;
 use proptest::prelude::*;
 
-fn scenario(circles: &[(f64, f64, f64)]) -> String {
+/// A 40 × 40 m map with `circles` (x, y, radius) that `formation` (its shape and drones'
+/// TOML) crosses from south to north.
+fn scenario(circles: &[(f64, f64, f64)], formation: &str) -> String {
     let circles: String = circles
         .iter()
         .map(|(x, y, r)| format!("{{ center = [{x:.2}, {y:.2}], radius = {r:.2} }}, "))
@@ -32,6 +30,12 @@ width = 40.0
 height = 40.0
 resolution = 1.0
 circles = [ {circles} ]
+{formation}"#
+    )
+}
+
+/// A square of four, 2 m apart.
+const SQUARE: &str = r#"
 [formation]
 shape = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
 start_heading = 1.5707963267948966
@@ -52,8 +56,92 @@ goal = [21.0, 37.0]
 id = 4
 start = [19.0, 5.0]
 goal = [19.0, 37.0]
-"#
-    )
+"#;
+
+/// Six in two rows of three, 1.5 m apart.
+const ROWS: &str = r#"
+[formation]
+shape = [[0.0, 0.0], [1.5, 0.0], [3.0, 0.0], [0.0, 1.5], [1.5, 1.5], [3.0, 1.5]]
+start_heading = 1.5707963267948966
+goal_heading = 1.5707963267948966
+[[drones]]
+id = 1
+start = [18.0, 3.0]
+goal = [18.0, 35.0]
+[[drones]]
+id = 2
+start = [19.5, 3.0]
+goal = [19.5, 35.0]
+[[drones]]
+id = 3
+start = [21.0, 3.0]
+goal = [21.0, 35.0]
+[[drones]]
+id = 4
+start = [18.0, 4.5]
+goal = [18.0, 36.5]
+[[drones]]
+id = 5
+start = [19.5, 4.5]
+goal = [19.5, 36.5]
+[[drones]]
+id = 6
+start = [21.0, 4.5]
+goal = [21.0, 36.5]
+"#;
+
+/// What the two schemes made of one map.
+enum Outcome {
+    /// The search cannot cross the map, or the ordered scheme cannot plan it: nothing to
+    /// compare.
+    Skipped,
+    /// The ordered scheme planned it and the simultaneous one did not.
+    Infeasible(String),
+    /// Both planned it: the simultaneous objective over the ordered one.
+    Ratio(f64),
+}
+
+/// Plans the map with both schemes and compares their objectives (13a).
+fn compare(circles: &[(f64, f64, f64)], formation: &str) -> Outcome {
+    let scenario = Scenario::from_toml_str(&scenario(circles, formation), "random").unwrap();
+    // Maps the search cannot cross say nothing about the optimizer.
+    let Ok(result) = planner::search(&scenario) else {
+        return Outcome::Skipped;
+    };
+    // Both schemes plan for the same flight margin: with the map, the simultaneous
+    // rounds would raise it where the flown curves need more (the ordered scheme leaves
+    // that to the pipeline's second pass), and the objectives would not compare.
+    let problem = FormationProblem {
+        obstacles: None,
+        ..problem_for(&scenario, &result.aligned)
+    };
+    let run = |scheme| {
+        optimize(
+            &problem,
+            &OptimizeSettings {
+                scheme,
+                ..OptimizeSettings::default()
+            },
+        )
+    };
+    let Ok(ordered) = run(Scheme::Ordered) else {
+        return Outcome::Skipped;
+    };
+    let simultaneous = match run(Scheme::Simultaneous) {
+        Ok(s) => s,
+        Err(e) => return Outcome::Infeasible(e.to_string()),
+    };
+    let value = |d: &[formation_gs::planner::optimize::DroneSolution]| {
+        let t: Vec<&[TrajectorySample]> = d.iter().map(|s| s.trajectory.as_slice()).collect();
+        objective(&problem, &t)
+    };
+    let (o, s) = (value(&ordered.drones), value(&simultaneous.drones));
+    eprintln!(
+        "objective: ordered {o:.1}, simultaneous {s:.1} ({:+.2} %) in {} rounds",
+        100.0 * (s / o - 1.0),
+        simultaneous.rounds
+    );
+    Outcome::Ratio(s / o)
 }
 
 proptest! {
@@ -68,26 +156,91 @@ proptest! {
     fn simultaneous_is_feasible_where_ordered_is(
         circles in prop::collection::vec((12.0..28.0f64, 10.0..30.0f64, 1.0..3.0f64), 3..7)
     ) {
-        let scenario = Scenario::from_toml_str(&scenario(&circles), "random").unwrap();
-        // Maps the search cannot cross say nothing about the optimizer.
-        let Ok(result) = planner::search(&scenario) else { return Ok(()) };
-        // Both schemes plan for the same flight margin: with the map, the simultaneous
-        // rounds would raise it where the flown curves need more (the ordered scheme leaves
-        // that to the pipeline's second pass), and the objectives would not compare.
-        let problem = FormationProblem { obstacles: None, ..problem_for(&scenario, &result.aligned) };
-        let run = |scheme| {
-            optimize(&problem, &OptimizeSettings { scheme, ..OptimizeSettings::default() })
-        };
-        let Ok(ordered) = run(Scheme::Ordered) else { return Ok(()) };
-        let simultaneous = run(Scheme::Simultaneous);
-        prop_assert!(simultaneous.is_ok(), "ordered planned, simultaneous: {:?}", simultaneous.err());
-        let value = |d: &[formation_gs::planner::optimize::DroneSolution]| {
-            let t: Vec<&[TrajectorySample]> = d.iter().map(|s| s.trajectory.as_slice()).collect();
-            objective(&problem, &t)
-        };
-        let simultaneous = simultaneous.unwrap();
-        let (o, s) = (value(&ordered.drones), value(&simultaneous.drones));
-        eprintln!("objective: ordered {o:.1}, simultaneous {s:.1} ({:+.2} %) in {} rounds", 100.0 * (s / o - 1.0), simultaneous.rounds);
-        prop_assert!(s <= 1.10 * o, "simultaneous {s} vs ordered {o} ({:+.2} %)", 100.0 * (s / o - 1.0));
+        match compare(&circles, SQUARE) {
+            Outcome::Skipped => {}
+            Outcome::Infeasible(e) => prop_assert!(false, "ordered planned, simultaneous: {e}"),
+            Outcome::Ratio(r) => prop_assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0)),
+        }
+    }
+}
+
+/// Six UAVs in two rows through 6–11 trees of 0.8–2.2 m, where the rows must thin out and
+/// regroup: the 2 % goal is not met everywhere. Of this sampler's 64 maps both schemes plan
+/// 42; the simultaneous scheme plans every one, 34 within 0.1 % of the ordered objective,
+/// the best 25.6 % below it, the worst 4.15 % above (the only one past 2 %). Another
+/// sample of the same family (proptest's, seed 14) had 4 of 47 past 2 %, up to +72.3 %:
+/// there one UAV's own terms are 7881 against the ordered 1338. The dividing lines sit at
+/// the midpoint of a pair's previous positions; a UAV held against one keeps pressing it,
+/// and its neighbour, free on its side, has no reason to make room (the priority order
+/// lets the earlier UAV ignore the later one). The bounds below are what was measured, so
+/// that a regression fails; that map and one the scheme cannot plan are pinned in
+/// [`known_gaps_of_the_simultaneous_scheme`], and the goal stays open (README, "Known
+/// limits").
+#[test]
+fn six_in_rows_through_denser_trees() {
+    use proptest::strategy::{Strategy, ValueTree};
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+    let maps = prop::collection::vec((10.0..30.0f64, 8.0..32.0f64, 0.8..2.2f64), 6..12);
+    let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[14; 32]);
+    let mut runner = TestRunner::new_with_rng(Config::default(), rng);
+    let mut ratios = Vec::new();
+    for _ in 0..64 {
+        let circles = maps.new_tree(&mut runner).expect("a random map").current();
+        match compare(&circles, ROWS) {
+            Outcome::Skipped => {}
+            Outcome::Infeasible(e) => panic!("ordered planned {circles:?}, simultaneous: {e}"),
+            Outcome::Ratio(r) => ratios.push(r),
+        }
+    }
+    ratios.sort_by(f64::total_cmp);
+    let median = ratios[ratios.len() / 2];
+    let over = ratios.iter().filter(|&&r| r > 1.02).count();
+    let worst = ratios.last().copied().unwrap_or(1.0);
+    eprintln!(
+        "{} maps: median {median:.4}, {over} over 2 %, worst {worst:.4}",
+        ratios.len()
+    );
+    assert!(
+        ratios.len() >= 40,
+        "only {} maps planned by both",
+        ratios.len()
+    );
+    assert!((median - 1.0).abs() < 1e-3, "median {median}");
+    assert!(over <= 1, "{over} maps more than 2 % worse");
+    assert!(worst < 1.05, "worst {worst}");
+}
+
+/// Two maps where the simultaneous scheme misses issue 14's goals today (see
+/// [`six_in_rows_through_denser_trees`]): the first, found by shrinking that family, it
+/// cannot plan at all (the rounds reach their cap with UAVs 2 and 3 at 0.17 m, the
+/// objective hovering between 0.6 and 1.2 million against the ordered 256 308: the slacks
+/// of the split rows stay in use), the second it plans 72 % worse. Run with `--ignored`.
+#[test]
+#[ignore = "issue 14: the simultaneous scheme's known gaps on single-file squeezes"]
+fn known_gaps_of_the_simultaneous_scheme() {
+    let unplanned = [
+        (10.0, 19.32, 0.8),
+        (10.0, 8.0, 0.8),
+        (19.92, 14.25, 0.91),
+        (23.55, 16.71, 2.17),
+        (16.51, 31.81, 1.31),
+        (14.11, 13.75, 1.64),
+    ];
+    let worse = [
+        (24.39, 29.13, 0.83),
+        (23.47, 19.50, 1.24),
+        (25.88, 26.60, 1.43),
+        (24.27, 24.59, 1.68),
+        (18.78, 27.09, 0.93),
+        (27.90, 21.42, 1.08),
+        (17.92, 29.34, 1.77),
+        (16.18, 16.47, 1.60),
+    ];
+    for circles in [&unplanned[..], &worse[..]] {
+        match compare(circles, ROWS) {
+            Outcome::Skipped => panic!("the ordered scheme no longer plans {circles:?}"),
+            Outcome::Infeasible(e) => panic!("ordered planned {circles:?}, simultaneous: {e}"),
+            Outcome::Ratio(r) => assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0)),
+        }
     }
 }
