@@ -2,7 +2,7 @@
 //! ordered scheme finds trajectories, the simultaneous one does too, and its objective (13a) is never more than 2 % worse (issue 14).
 //!
 //! Of the 57 maps of this seed that both schemes plan, the simultaneous one is at most
-//! 0.15 % worse and up to 2.46 % better. The map where it is best was 5.73 % worse before
+//! 0.15 % worse and up to 2.47 % better. The map where it is best was 5.73 % worse before
 //! round 1 held the formation's neighbours apart (`split_planes`' wide split): there the
 //! formation compresses through the trees, and round 1's QPs, seeing no other UAV near the
 //! searched paths, planned pairs within 1 cm of each other.
@@ -166,16 +166,14 @@ proptest! {
 
 /// Six UAVs in two rows through 6–11 trees of 0.8–2.2 m, where the rows must thin out and
 /// regroup: the 2 % goal is not met everywhere. Of this sampler's 64 maps both schemes plan
-/// 42; the simultaneous scheme plans every one, 34 within 0.1 % of the ordered objective,
-/// the best 25.6 % below it, the worst 4.15 % above (the only one past 2 %). Another
-/// sample of the same family (proptest's, seed 14) had 4 of 47 past 2 %, up to +72.3 %:
-/// there one UAV's own terms are 7881 against the ordered 1338. The dividing lines sit at
-/// the midpoint of a pair's previous positions; a UAV held against one keeps pressing it,
-/// and its neighbour, free on its side, has no reason to make room (the priority order
-/// lets the earlier UAV ignore the later one). The bounds below are what was measured, so
-/// that a regression fails; that map and one the scheme cannot plan are pinned in
-/// [`known_gaps_of_the_simultaneous_scheme`], and the goal stays open (README, "Known
-/// limits").
+/// 42; the simultaneous scheme plans every one, 35 within 0.1 % of the ordered objective,
+/// the best 25.5 % below it, one past 2 %: 9.92 % above. Over 200 maps of this sampler and
+/// 200 of proptest's (seed 14) for the same family, 5 of 292 are past 2 % (at most +10.6 %);
+/// before round 1 took the formation's sides, 20 were (up to +107 %), the searched paths'
+/// squeezed or swapped sides sticking through the rounds. The bounds below are what was
+/// measured, so that a regression fails; that map and one the scheme cannot plan are
+/// pinned in [`known_gaps_of_the_simultaneous_scheme`], and the goal stays open (README,
+/// "Not done yet").
 #[test]
 fn six_in_rows_through_denser_trees() {
     use proptest::strategy::{Strategy, ValueTree};
@@ -207,14 +205,16 @@ fn six_in_rows_through_denser_trees() {
     );
     assert!((median - 1.0).abs() < 1e-3, "median {median}");
     assert!(over <= 1, "{over} maps more than 2 % worse");
-    assert!(worst < 1.05, "worst {worst}");
+    assert!(worst < 1.11, "worst {worst}");
 }
 
 /// Two maps where the simultaneous scheme misses issue 14's goals today (see
-/// [`six_in_rows_through_denser_trees`]): the first, found by shrinking that family, it
-/// cannot plan at all (the rounds reach their cap with UAVs 2 and 3 at 0.17 m, the
-/// objective hovering between 0.6 and 1.2 million against the ordered 256 308: the slacks
-/// of the split rows stay in use), the second it plans 72 % worse. Run with `--ignored`.
+/// [`six_in_rows_through_denser_trees`]): the first, found by proptest's shrinking in that
+/// family, it cannot plan at all (the rounds reach their cap of 25 with two UAVs 5 cm
+/// apart at a turn where the ordered scheme's plan, 18 rounds, crowds all six into 1.7 m;
+/// through the whole pipeline, with the map's flight margin, it plans at the same
+/// horizon), the second it plans 9.92 % worse (a tight horizon, 59 points, objective 1.87
+/// million; it settles in 3 rounds). Run with `--ignored`.
 #[test]
 #[ignore = "issue 14: the simultaneous scheme's known gaps on single-file squeezes"]
 fn known_gaps_of_the_simultaneous_scheme() {
@@ -227,14 +227,14 @@ fn known_gaps_of_the_simultaneous_scheme() {
         (14.11, 13.75, 1.64),
     ];
     let worse = [
-        (24.39, 29.13, 0.83),
-        (23.47, 19.50, 1.24),
-        (25.88, 26.60, 1.43),
-        (24.27, 24.59, 1.68),
-        (18.78, 27.09, 0.93),
-        (27.90, 21.42, 1.08),
-        (17.92, 29.34, 1.77),
-        (16.18, 16.47, 1.60),
+        (25.85, 12.48, 2.04),
+        (12.33, 31.30, 1.91),
+        (15.45, 8.93, 0.81),
+        (19.31, 19.52, 1.51),
+        (19.34, 18.09, 1.53),
+        (15.93, 21.45, 1.29),
+        (19.82, 10.23, 2.10),
+        (16.66, 29.77, 1.83),
     ];
     for circles in [&unplanned[..], &worse[..]] {
         match compare(circles, ROWS) {

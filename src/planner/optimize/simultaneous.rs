@@ -1,7 +1,7 @@
 //! The simultaneous scheme: rounds in which every UAV solves its QP at once, against the
 //! other UAVs' trajectories of the round before (the first round against the searched
-//! paths), with each close pair's separation split between the two, and in the first
-//! round the formation's neighbours held apart too
+//! paths), with each close pair's separation split between the two; the first round
+//! splits along the formation's sides and holds the formation's neighbours apart too
 //! ([`split_planes`](super::split::split_planes)). A round's QPs are independent, so
 //! they run on scoped worker threads, one per core. Each QP is first solved without the
 //! bound rows that have room to spare at the UAV's previous trajectory (and the far
@@ -81,16 +81,14 @@ pub(super) fn solve(
     let mut seconds = vec![0.0; n_uav];
     let mut round = 0u32;
     let mut last_objective = f64::INFINITY;
-    let first_reach = FIRST_ROUND_REACH * neighbour_spacing(&problem.shape);
     loop {
         let threshold = problem.separation_target() + settings.candidate_margin;
-        let reach = threshold + if round == 0 { first_reach } else { 0.0 };
         let planes = split_planes(
             &problem,
             &boxes,
             &positions,
             threshold,
-            reach,
+            round == 0,
             &mut normals,
             threads,
         );
@@ -207,31 +205,6 @@ pub(super) fn solve(
     }
 }
 
-/// Round 1 also splits the far pairs whose searched paths come within the candidate
-/// distance plus this many formation spacings ([`neighbour_spacing`]): the formation's
-/// neighbours ([`split_planes`]). Without it the scheme comparison's hardest map settles
-/// 5.7 % above the priority order's objective, with it 2.5 % below; 1.5 spacings (a
-/// square grid's diagonals too) does as well there and on swarm16, but costs swarm50 both
-/// time and objective.
-const FIRST_ROUND_REACH: f64 = 1.0;
-
-/// The largest distance from a UAV of the formation to its nearest other, m.
-fn neighbour_spacing(shape: &[Vec2]) -> f64 {
-    shape
-        .iter()
-        .enumerate()
-        .map(|(i, a)| {
-            shape
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != i)
-                .map(|(_, b)| (a - b).norm())
-                .fold(f64::INFINITY, f64::min)
-        })
-        .filter(|d| d.is_finite())
-        .fold(0.0, f64::max)
-}
-
 /// `x` a `step` of the way from the previous state (all of it without one).
 fn damped(previous: Option<&[f64]>, x: Vec<f64>, step: f64) -> Vec<f64> {
     match previous {
@@ -302,11 +275,12 @@ const WATCH_DISTANCE: f64 = 1.0;
 /// See [`WATCH_ACCEL`], samples.
 const WATCH_WINDOW: usize = 3;
 /// The window for the far pairs' separation rows ([`RowKind::FarSeparation`]), samples:
-/// they are left out of the first solve however little room they have (the previous
-/// positions keep them by construction, and only some of the many a wide split makes
-/// ever bind), and where a solution crosses one, every such row within this many samples
-/// is added (the pair passes through each other over several; with the bound rows'
-/// window, swarm16's round 1 took 39 solves instead of 34).
+/// they are left out of the first solve however little room they have, unless the
+/// previous positions already violate them (only some of the many a wide split makes ever
+/// bind), and where a solution crosses one, every such row within this many samples is
+/// added (the pair passes through each other over several; with the bound rows' window,
+/// swarm16's round 1 took 39 solves instead of 34, measured with the searched paths'
+/// sides).
 const FAR_WINDOW: usize = 10;
 /// A solve that violates more acceleration rows left out than this strays from the
 /// reference everywhere (round 1 on swarm16, from the searched paths: 1004 rows in 23
@@ -634,11 +608,12 @@ mod tests {
         (problem, vec![boxes, vec![Some(corridor); n]])
     }
 
-    /// UAV 1's positions when it solves round 1 with the planes split within `reach`.
+    /// UAV 1's positions when it solves with round 1's split (`first_round`) or a later
+    /// round's, and its number of planes.
     fn round_one(
         problem: &FormationProblem,
         boxes: &[Vec<Option<Rect>>],
-        reach: f64,
+        first_round: bool,
     ) -> (Vec<Vec2>, usize) {
         let positions: Vec<Vec<Vec2>> = problem.drones.iter().map(|d| d.path.clone()).collect();
         let threshold = problem.separation_target() + OptimizeSettings::default().candidate_margin;
@@ -648,7 +623,7 @@ mod tests {
             boxes,
             &positions,
             threshold,
-            threshold + reach,
+            first_round,
             &mut normals,
             1,
         );
@@ -686,7 +661,7 @@ mod tests {
     #[test]
     fn round_one_holds_a_formation_neighbour_apart_that_the_searched_paths_keep_apart() {
         let (problem, boxes) = beside_a_neighbour();
-        let (crossing, none) = round_one(&problem, &boxes, 0.0);
+        let (crossing, none) = round_one(&problem, &boxes, false);
         assert_eq!(none, 0);
         let y_max = crossing
             .iter()
@@ -697,7 +672,7 @@ mod tests {
             "without the wide split it stays below its neighbour: {y_max}"
         );
 
-        let (held, planes) = round_one(&problem, &boxes, 1.2);
+        let (held, planes) = round_one(&problem, &boxes, true);
         // One plane every WIDE_STRIDE samples but the fixed ends'.
         assert!(planes >= problem.center.len() / 4 - 2, "{planes} planes");
         // Each keeps R_safe/2 below the midline (0.6 m) at its samples.
@@ -708,5 +683,46 @@ mod tests {
                 held[k].y
             );
         }
+    }
+
+    #[test]
+    fn round_one_splits_a_pair_the_search_swapped_along_the_formations_side() {
+        let (mut problem, boxes) = beside_a_neighbour();
+        // The formation has UAV 2 below UAV 1; the searched paths hold it 0.6 m above.
+        problem.shape = vec![Vec2::zeros(), Vec2::new(0.0, -1.2)];
+        for p in &mut problem.drones[1].path {
+            p.y = 0.6;
+        }
+        let positions: Vec<Vec<Vec2>> = problem.drones.iter().map(|d| d.path.clone()).collect();
+        let threshold = problem.separation_target() + OptimizeSettings::default().candidate_margin;
+        let sides = |first_round| {
+            let mut normals = HashMap::new();
+            let planes = split_planes(
+                &problem,
+                &boxes,
+                &positions,
+                threshold,
+                first_round,
+                &mut normals,
+                1,
+            );
+            // UAV 1's planes (against UAV 2, the only pair): the side each keeps it on.
+            planes[0].iter().map(|h| h.n.y.signum()).collect::<Vec<_>>()
+        };
+        let later = sides(false);
+        assert!(
+            !later.is_empty() && later.iter().all(|&s| s < 0.0),
+            "{later:?}"
+        );
+        // Where the starts and goals are fixed (the first and last interval) they decide:
+        // the formation's side has no room there.
+        let first = sides(true);
+        let n = first.len();
+        assert!(n > 4, "{first:?}");
+        assert!(first[2..n - 2].iter().all(|&s| s > 0.0), "{first:?}");
+        assert!(
+            first[..2].iter().chain(&first[n - 2..]).all(|&s| s < 0.0),
+            "{first:?}"
+        );
     }
 }

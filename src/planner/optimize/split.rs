@@ -69,7 +69,9 @@ struct Split<'a> {
     positions: &'a [Vec<Vec2>],
     blocks: Blocks,
     threshold: f64,
-    /// Pairs farther than `threshold` but within this get a wide split ([`split_planes`]).
+    /// Round 1's split ([`split_planes`]): along the formation's sides, and pairs farther
+    /// than `threshold` but within `reach` get a wide split.
+    first_round: bool,
     reach: f64,
     /// The distance each pair is split for: R_safe's target and both sides' margins.
     r: f64,
@@ -124,16 +126,24 @@ impl Split<'_> {
         preferred: Option<Vec2>,
     ) -> Vec2 {
         let dist = closest.norm();
+        if self.first_round {
+            return self.fitting(i, j, k, fallback_normal(self.problem, i, j, k));
+        }
         if dist >= self.r {
             return closest / dist;
         }
         let preferred = preferred
             .or_else(|| (dist > 1e-3).then(|| closest / dist))
             .unwrap_or_else(|| fallback_normal(self.problem, i, j, k));
+        self.fitting(i, j, k, preferred)
+    }
+
+    /// `preferred` if both sample boxes have room for the pair R_safe apart along it, else
+    /// the direction nearest it, of 64, that has.
+    fn fitting(&self, i: usize, j: usize, k: usize, preferred: Vec2) -> Vec2 {
         if self.fits(i, j, k, preferred) {
             return preferred;
         }
-        // The fitting direction nearest the preferred one, of 64.
         (0..64)
             .map(|a| {
                 let (s, c) = (a as f64 * std::f64::consts::TAU / 64.0).sin_cos();
@@ -213,22 +223,41 @@ impl Split<'_> {
 }
 
 /// A wide split holds a far pair apart at every this many samples: enough that a UAV cannot
-/// pass through its neighbour between two of them without the smoothness term noticing
-/// (every 8th and the scheme comparison's hardest map settles 1.7 % above the priority
-/// order, every 16th 7.7 %; every 4th 2.5 % below it).
+/// pass through its neighbour between two of them without the smoothness term noticing.
+/// (Measured before round 1 took the formation's sides: every 8th and the scheme
+/// comparison's hardest square map settled 1.7 % above the priority order, every 16th
+/// 7.7 %; every 4th 2.5 % below it.)
 const WIDE_STRIDE: usize = 4;
+
+/// Round 1 also splits the far pairs whose searched paths come within the candidate
+/// distance plus this many formation spacings ([`neighbour_spacing`]): the formation's
+/// neighbours. (1.5 spacings, a square grid's diagonals too, did as well on that map and on
+/// swarm16 but cost swarm50 time and objective.)
+const FIRST_ROUND_REACH: f64 = 1.0;
+
+/// The largest distance from a UAV of the formation to its nearest other, m.
+fn neighbour_spacing(shape: &[Vec2]) -> f64 {
+    shape
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            shape
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, b)| (a - b).norm())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .filter(|d| d.is_finite())
+        .fold(0.0, f64::max)
+}
 
 impl Split<'_> {
     /// A far pair's wide split at sample k: the line through the midpoint of the two
-    /// previous positions, square to the line between them.
+    /// previous positions, square to the formation's side.
     fn wide(&self, i: usize, j: usize, k: usize, out: &mut PairSplit) {
         let (p, q) = (self.positions[i][k], self.positions[j][k]);
-        let d = p - q;
-        let dist = d.norm();
-        if dist < 1e-9 {
-            return;
-        }
-        let n = d / dist;
+        let n = fallback_normal(self.problem, i, j, k);
         let on_line = n * (0.5 * n.dot(&(p + q)));
         let half = 0.5 * self.problem.separation_target();
         out.mine.push(HalfPlane {
@@ -265,14 +294,17 @@ impl Split<'_> {
 /// R_safe apart along that n (a single-file corridor), the nearest direction that can be
 /// is taken. c_s is then the midpoint clamped to what both boxes allow.
 ///
-/// With `reach` past `threshold` (round 1), the pairs farther apart than `threshold` but
-/// within `reach` get a wide split too: at every [`WIDE_STRIDE`]th sample, each keeps R_safe/2
-/// on its side of the line through the midpoint of their previous positions, square to the
-/// line between them ([`HalfPlane::far`]). Round 1's QPs all start from the searched paths,
-/// where formation neighbours are rarely close; without it they plan neighbours through
-/// each other wherever the formation compresses, and the next round, splitting those pairs
-/// from where they collided, may hold them on the sides they crossed to. These splits are
-/// not kept for later rounds.
+/// Round 1 (`first_round`) starts from the searched paths, which may hold a pair on the
+/// side the search squeezed or swapped it to, and a pair's side sticks from round to round.
+/// So round 1 splits every close pair along the formation's side (the shape's relative
+/// vector, turned with the center; the nearest direction with room where the boxes have
+/// none), and also the pairs farther apart than `threshold` whose searched paths come
+/// within one formation spacing more ([`FIRST_ROUND_REACH`]): at every [`WIDE_STRIDE`]th
+/// sample each keeps R_safe/2 on its side of the line through the midpoint of their
+/// previous positions ([`HalfPlane::far`]). Without these the QPs, which all start from the
+/// searched paths, plan formation neighbours through each other wherever the formation
+/// compresses, and the next round splits them from where they collided. These far splits
+/// are not kept for later rounds.
 ///
 /// `previous` holds the directions of the last round and is updated; every interval in it
 /// is split again. The pairs are split on `threads` threads. Returns each UAV's half-planes.
@@ -281,7 +313,7 @@ pub(super) fn split_planes(
     boxes: &[Vec<Option<Rect>>],
     positions: &[Vec<Vec2>],
     threshold: f64,
-    reach: f64,
+    first_round: bool,
     previous: &mut Normals,
     threads: usize,
 ) -> Vec<Vec<HalfPlane>> {
@@ -292,7 +324,12 @@ pub(super) fn split_planes(
         positions,
         blocks: Blocks::of(positions),
         threshold,
-        reach: reach.max(threshold),
+        first_round,
+        reach: if first_round {
+            threshold + FIRST_ROUND_REACH * neighbour_spacing(&problem.shape)
+        } else {
+            threshold
+        },
         r: problem.separation_target() + 2.0 * MARGIN_DISTANCE,
     };
     let before: &Normals = previous;
