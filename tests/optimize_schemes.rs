@@ -16,12 +16,28 @@ use formation_gs::planner::trajectory::TrajectorySample;
 use formation_gs::scenario::Scenario;
 use proptest::prelude::*;
 
-/// A 40 × 40 m map with `circles` (x, y, radius) that `formation` (its shape and drones'
-/// TOML) crosses from south to north.
-fn scenario(circles: &[(f64, f64, f64)], formation: &str) -> String {
+/// A 40 × 40 m map with `circles` (x, y, radius) that a formation of `shape` crosses from
+/// south to north: drone i starts at `origin` + shape[i] and ends 32 m north of it.
+fn scenario(circles: &[(f64, f64, f64)], (origin, shape): Formation) -> String {
     let circles: String = circles
         .iter()
         .map(|(x, y, r)| format!("{{ center = [{x:.2}, {y:.2}], radius = {r:.2} }}, "))
+        .collect();
+    let points: Vec<String> = shape
+        .iter()
+        .map(|(x, y)| format!("[{x:?}, {y:?}]"))
+        .collect();
+    let drones: String = shape
+        .iter()
+        .enumerate()
+        .map(|(i, (x, y))| {
+            let (sx, sy) = (origin.0 + x, origin.1 + y);
+            format!(
+                "[[drones]]\nid = {}\nstart = [{sx:?}, {sy:?}]\ngoal = [{sx:?}, {:?}]\n",
+                i + 1,
+                sy + 32.0
+            )
+        })
         .collect();
     format!(
         r#"name = "random"
@@ -30,65 +46,36 @@ width = 40.0
 height = 40.0
 resolution = 1.0
 circles = [ {circles} ]
-{formation}"#
+[formation]
+shape = [{}]
+start_heading = 1.5707963267948966
+goal_heading = 1.5707963267948966
+{drones}"#,
+        points.join(", ")
     )
 }
 
+/// Where a formation starts and its shape, m.
+type Formation = ((f64, f64), &'static [(f64, f64)]);
+
 /// A square of four, 2 m apart.
-const SQUARE: &str = r#"
-[formation]
-shape = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
-start_heading = 1.5707963267948966
-goal_heading = 1.5707963267948966
-[[drones]]
-id = 1
-start = [19.0, 3.0]
-goal = [19.0, 35.0]
-[[drones]]
-id = 2
-start = [21.0, 3.0]
-goal = [21.0, 35.0]
-[[drones]]
-id = 3
-start = [21.0, 5.0]
-goal = [21.0, 37.0]
-[[drones]]
-id = 4
-start = [19.0, 5.0]
-goal = [19.0, 37.0]
-"#;
+const SQUARE: Formation = (
+    (19.0, 3.0),
+    &[(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)],
+);
 
 /// Six in two rows of three, 1.5 m apart.
-const ROWS: &str = r#"
-[formation]
-shape = [[0.0, 0.0], [1.5, 0.0], [3.0, 0.0], [0.0, 1.5], [1.5, 1.5], [3.0, 1.5]]
-start_heading = 1.5707963267948966
-goal_heading = 1.5707963267948966
-[[drones]]
-id = 1
-start = [18.0, 3.0]
-goal = [18.0, 35.0]
-[[drones]]
-id = 2
-start = [19.5, 3.0]
-goal = [19.5, 35.0]
-[[drones]]
-id = 3
-start = [21.0, 3.0]
-goal = [21.0, 35.0]
-[[drones]]
-id = 4
-start = [18.0, 4.5]
-goal = [18.0, 36.5]
-[[drones]]
-id = 5
-start = [19.5, 4.5]
-goal = [19.5, 36.5]
-[[drones]]
-id = 6
-start = [21.0, 4.5]
-goal = [21.0, 36.5]
-"#;
+const ROWS: Formation = (
+    (18.0, 3.0),
+    &[
+        (0.0, 0.0),
+        (1.5, 0.0),
+        (3.0, 0.0),
+        (0.0, 1.5),
+        (1.5, 1.5),
+        (3.0, 1.5),
+    ],
+);
 
 /// What the two schemes made of one map.
 enum Outcome {
@@ -102,7 +89,7 @@ enum Outcome {
 }
 
 /// Plans the map with both schemes and compares their objectives (13a).
-fn compare(circles: &[(f64, f64, f64)], formation: &str) -> Outcome {
+fn compare(circles: &[(f64, f64, f64)], formation: Formation) -> Outcome {
     let scenario = Scenario::from_toml_str(&scenario(circles, formation), "random").unwrap();
     // Maps the search cannot cross say nothing about the optimizer.
     let Ok(result) = planner::search(&scenario) else {
