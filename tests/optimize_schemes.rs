@@ -2,7 +2,7 @@
 //! ordered scheme finds trajectories, the simultaneous one does too, and its objective (13a) is never more than 2 % worse (issue 14).
 //!
 //! Of the 57 maps of this seed that both schemes plan, the simultaneous one is at most
-//! 0.15 % worse and up to 2.47 % better. The map where it is best was 5.73 % worse before
+//! 0.15 % worse and up to 2.62 % better. The map where it is best was 5.73 % worse before
 //! round 1 held the formation's neighbours apart (`split_planes`' wide split): there the
 //! formation compresses through the trees, and round 1's QPs, seeing no other UAV near the
 //! searched paths, planned pairs within 1 cm of each other.
@@ -155,10 +155,10 @@ proptest! {
 /// regroup: the 2 % goal is not met everywhere. Of this sampler's 64 maps both schemes plan
 /// 42; the simultaneous scheme plans every one, 35 within 0.1 % of the ordered objective,
 /// the best 25.5 % below it, one past 2 %: 9.92 % above. Over 200 maps of this sampler and
-/// 200 of proptest's (seed 14) for the same family, 5 of 292 are past 2 % (at most +10.6 %);
+/// 200 of proptest's (seed 14) for the same family, 5 of 292 are past 2 % (at most +9.92 %);
 /// before round 1 took the formation's sides, 20 were (up to +107 %), the searched paths'
 /// squeezed or swapped sides sticking through the rounds. The bounds below are what was
-/// measured, so that a regression fails; that map and one the scheme cannot plan are
+/// measured, so that a regression fails; that map and one proptest's shrinking found are
 /// pinned in [`known_gaps_of_the_simultaneous_scheme`], and the goal stays open (README,
 /// "Not done yet").
 #[test]
@@ -195,17 +195,17 @@ fn six_in_rows_through_denser_trees() {
     assert!(worst < 1.11, "worst {worst}");
 }
 
-/// Two maps where the simultaneous scheme misses issue 14's goals today (see
-/// [`six_in_rows_through_denser_trees`]): the first, found by proptest's shrinking in that
-/// family, it cannot plan at all (the rounds reach their cap of 25 with two UAVs 5 cm
-/// apart at a turn where the ordered scheme's plan, 18 rounds, crowds all six into 1.7 m;
-/// through the whole pipeline, with the map's flight margin, it plans at the same
-/// horizon), the second it plans 9.92 % worse (a tight horizon, 59 points, objective 1.87
+/// Two maps where the simultaneous scheme misses issue 14's 2 % today (see
+/// [`six_in_rows_through_denser_trees`]). The first, found by proptest's shrinking in that
+/// family, it plans 4.5 % worse in 16 rounds; with the rounds damped to a half step (the
+/// default before) it could not plan it at all: they reached their cap of 25 with two UAVs
+/// 5 cm apart at a turn where the ordered scheme's plan, 18 rounds, crowds all six into
+/// 1.7 m. The second it plans 9.92 % worse (a tight horizon, 59 points, objective 1.87
 /// million; it settles in 3 rounds). Run with `--ignored`.
 #[test]
 #[ignore = "issue 14: the simultaneous scheme's known gaps on single-file squeezes"]
 fn known_gaps_of_the_simultaneous_scheme() {
-    let unplanned = [
+    let crowded = [
         (10.0, 19.32, 0.8),
         (10.0, 8.0, 0.8),
         (19.92, 14.25, 0.91),
@@ -223,7 +223,7 @@ fn known_gaps_of_the_simultaneous_scheme() {
         (19.82, 10.23, 2.10),
         (16.66, 29.77, 1.83),
     ];
-    for circles in [&unplanned[..], &worse[..]] {
+    for circles in [&crowded[..], &worse[..]] {
         match compare(circles, ROWS) {
             Outcome::Skipped => panic!("the ordered scheme no longer plans {circles:?}"),
             Outcome::Infeasible(e) => panic!("ordered planned {circles:?}, simultaneous: {e}"),

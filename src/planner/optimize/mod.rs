@@ -119,6 +119,13 @@ pub struct OptimizeSettings {
     /// (the first rounds take the whole step). Both ends of the step satisfy the round's
     /// linear constraints and split half-planes, so every point between does too: damping
     /// never costs safety, and it stops pairs from trading sides round after round.
+    ///
+    /// The default takes the whole step. Since round 1 splits along the formation's sides,
+    /// the rounds converge undamped on every map measured (the shipped scenarios, swarm16 at
+    /// 21 cruise speeds, 464 random maps of the scheme comparison's two families, 348 of them
+    /// planned by both schemes), and a half step (the
+    /// default before) left one random map unplanned: six UAVs crowding at a turn, two 5 cm
+    /// apart when the rounds reached their cap, where the whole step plans it in 16 rounds.
     pub damping: f64,
     /// Worker threads for the simultaneous rounds; 0 = one per available core.
     pub threads: usize,
@@ -134,7 +141,7 @@ impl Default for OptimizeSettings {
             max_scp_iterations: 25,
             tolerance: 1e-2,
             candidate_margin: 0.5,
-            damping: 0.5,
+            damping: 1.0,
             threads: 0,
         }
     }

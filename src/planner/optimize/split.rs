@@ -232,7 +232,7 @@ const WIDE_STRIDE: usize = 4;
 /// Round 1 also splits the far pairs whose searched paths come within the candidate
 /// distance plus this many formation spacings ([`neighbour_spacing`]): the formation's
 /// neighbours. (1.5 spacings, a square grid's diagonals too, did as well on that map and on
-/// swarm16 but cost swarm50 time and objective.)
+/// swarm16 but cost swarm50 2.8 % of objective; measured with the searched paths' sides.)
 const FIRST_ROUND_REACH: f64 = 1.0;
 
 /// The largest distance from a UAV of the formation to its nearest other, m.
