@@ -203,7 +203,7 @@ fn six_in_rows_through_denser_trees() {
 /// 1.7 m. The second it plans 9.92 % worse (a tight horizon, 59 points, objective 1.87
 /// million; it settles in 3 rounds). Run with `--ignored`.
 #[test]
-#[ignore = "issue 14: the simultaneous scheme's known gaps on single-file squeezes"]
+#[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
 fn known_gaps_of_the_simultaneous_scheme() {
     let crowded = [
         (10.0, 19.32, 0.8),
