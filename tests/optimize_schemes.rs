@@ -153,7 +153,7 @@ proptest! {
 
 /// Six UAVs in two rows through 6–11 trees of 0.8–2.2 m, where the rows must thin out and
 /// regroup: the 2 % goal is not met everywhere. Of this sampler's 64 maps both schemes plan
-/// 42; the simultaneous scheme plans every one, 35 within 0.1 % of the ordered objective,
+/// 42; the simultaneous scheme plans every one, 36 within 0.1 % of the ordered objective,
 /// the best 25.5 % below it, one past 2 %: 9.92 % above. Over 200 maps of this sampler and
 /// 200 of proptest's (seed 14) for the same family, 5 of 292 are past 2 % (at most +9.92 %);
 /// before round 1 took the formation's sides, 20 were (up to +107 %), the searched paths'
