@@ -195,24 +195,36 @@ fn six_in_rows_through_denser_trees() {
     assert!(worst < 1.11, "worst {worst}");
 }
 
+/// Six in rows crowding at a turn (found by proptest's shrinking in
+/// [`six_in_rows_through_denser_trees`]' family): the ordered plan, 18 rounds, packs all six
+/// into 1.7 m there.
+const CROWDED: &[(f64, f64, f64)] = &[
+    (10.0, 19.32, 0.8),
+    (10.0, 8.0, 0.8),
+    (19.92, 14.25, 0.91),
+    (23.55, 16.71, 2.17),
+    (16.51, 31.81, 1.31),
+    (14.11, 13.75, 1.64),
+];
+
+/// Rounds damped to a half step (the default before) reached their cap of 25 on
+/// [`CROWDED`] with two UAVs 5 cm apart; whole steps plan it, in 16 rounds.
+#[test]
+fn a_crowded_turn_plans_with_whole_steps() {
+    match compare(CROWDED, ROWS) {
+        Outcome::Skipped => panic!("the ordered scheme no longer plans the crowded turn"),
+        Outcome::Infeasible(e) => panic!("ordered planned the crowded turn, simultaneous: {e}"),
+        Outcome::Ratio(_) => {}
+    }
+}
+
 /// Two maps where the simultaneous scheme misses issue 14's 2 % today (see
-/// [`six_in_rows_through_denser_trees`]). The first, found by proptest's shrinking in that
-/// family, it plans 4.5 % worse in 16 rounds; with the rounds damped to a half step (the
-/// default before) it could not plan it at all: they reached their cap of 25 with two UAVs
-/// 5 cm apart at a turn where the ordered scheme's plan, 18 rounds, crowds all six into
-/// 1.7 m. The second it plans 9.92 % worse (a tight horizon, 59 points, objective 1.87
+/// [`six_in_rows_through_denser_trees`]). The first, [`CROWDED`], it plans 4.5 % worse in
+/// 16 rounds. The second it plans 9.92 % worse (a tight horizon, 59 points, objective 1.87
 /// million; it settles in 3 rounds). Run with `--ignored`.
 #[test]
 #[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
 fn known_gaps_of_the_simultaneous_scheme() {
-    let crowded = [
-        (10.0, 19.32, 0.8),
-        (10.0, 8.0, 0.8),
-        (19.92, 14.25, 0.91),
-        (23.55, 16.71, 2.17),
-        (16.51, 31.81, 1.31),
-        (14.11, 13.75, 1.64),
-    ];
     let worse = [
         (25.85, 12.48, 2.04),
         (12.33, 31.30, 1.91),
@@ -223,7 +235,7 @@ fn known_gaps_of_the_simultaneous_scheme() {
         (19.82, 10.23, 2.10),
         (16.66, 29.77, 1.83),
     ];
-    for circles in [&crowded[..], &worse[..]] {
+    for circles in [CROWDED, &worse[..]] {
         match compare(circles, ROWS) {
             Outcome::Skipped => panic!("the ordered scheme no longer plans {circles:?}"),
             Outcome::Infeasible(e) => panic!("ordered planned {circles:?}, simultaneous: {e}"),

@@ -4,9 +4,9 @@
 //! splits along the formation's sides and holds the formation's neighbours apart too
 //! ([`split_planes`](super::split::split_planes)). A round's QPs are independent, so
 //! they run on scoped worker threads, one per core. Each QP is first solved without the
-//! bound rows that have room to spare at the UAV's previous trajectory (and the far
-//! pairs' rows), then checked against all of them ([`WATCH_ACCEL`]). A UAV whose inputs did not move keeps its
-//! trajectory when that satisfies its new QP ([`Round::idle`]).
+//! bound rows that have room to spare at the UAV's previous trajectory (and the far pairs'
+//! rows), then checked against all of them ([`WATCH_ACCEL`]). A UAV whose inputs did not
+//! move keeps its trajectory when that satisfies its new QP ([`Round::idle`]).
 //!
 //! From round [`MARGIN_CHECKED_FROM`] on, when the problem names its obstacles, each round
 //! checks what the flown curves keep ([`uncovered_deviation`]) and, where a curve would
@@ -336,11 +336,7 @@ fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
     ];
     for &(class, k) in &hit {
         let marks = &mut near_hit[class];
-        let w = if class == FAR {
-            FAR_WINDOW
-        } else {
-            WATCH_WINDOW
-        };
+        let w = WINDOWS[class];
         let to = (k + w + 1).min(marks.len());
         if let Some(window) = marks.get_mut(k.saturating_sub(w)..to) {
             window.fill(true);
@@ -358,10 +354,11 @@ fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
     true
 }
 
-/// The classes of rows that may be left out, for [`watched`].
+/// The classes of rows that may be left out, for [`watched`], and each one's window.
 const CORRIDOR: usize = 0;
 const ACCEL: usize = 1;
 const FAR: usize = 2;
+const WINDOWS: [usize; 3] = [WATCH_WINDOW, WATCH_WINDOW, FAR_WINDOW];
 
 /// A row that may be left out: its class and sample.
 fn watched(kind: &RowKind) -> Option<(usize, usize)> {

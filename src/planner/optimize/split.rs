@@ -198,23 +198,7 @@ impl Split<'_> {
                     let mid = 0.5 * n.dot(&(pi[s] + pj[s]));
                     let (lo, hi) = self.room(i, j, s, n);
                     let c = if lo <= hi { mid.clamp(lo, hi) } else { mid };
-                    let on_line = n * c;
-                    out.mine.push(HalfPlane {
-                        j,
-                        k: s,
-                        n,
-                        other: on_line,
-                        distance: half,
-                        far: false,
-                    });
-                    out.theirs.push(HalfPlane {
-                        j: i,
-                        k: s,
-                        n: -n,
-                        other: on_line,
-                        distance: half,
-                        far: false,
-                    });
+                    out.divide(i, j, Line { s, n, c }, half, false);
                 }
             }
         }
@@ -258,24 +242,34 @@ impl Split<'_> {
     fn wide(&self, i: usize, j: usize, k: usize, out: &mut PairSplit) {
         let (p, q) = (self.positions[i][k], self.positions[j][k]);
         let n = fallback_normal(self.problem, i, j, k);
-        let on_line = n * (0.5 * n.dot(&(p + q)));
         let half = 0.5 * self.problem.separation_target();
-        out.mine.push(HalfPlane {
+        let c = 0.5 * n.dot(&(p + q));
+        out.divide(i, j, Line { s: k, n, c }, half, true);
+    }
+}
+
+/// A pair's dividing line n·q = c at sample s.
+struct Line {
+    s: usize,
+    n: Vec2,
+    c: f64,
+}
+
+impl PairSplit {
+    /// UAV i keeps `half` from `line` on the side n points to, UAV j on the other.
+    fn divide(&mut self, i: usize, j: usize, line: Line, half: f64, far: bool) {
+        let Line { s, n, c } = line;
+        let on_line = n * c;
+        let plane = |j, n| HalfPlane {
             j,
-            k,
+            k: s,
             n,
             other: on_line,
             distance: half,
-            far: true,
-        });
-        out.theirs.push(HalfPlane {
-            j: i,
-            k,
-            n: -n,
-            other: on_line,
-            distance: half,
-            far: true,
-        });
+            far,
+        };
+        self.mine.push(plane(j, n));
+        self.theirs.push(plane(i, -n));
     }
 }
 
