@@ -1,5 +1,12 @@
-//! The simultaneous scheme against the paper's priority order on random maps: wherever the
-//! ordered scheme finds trajectories, the simultaneous one does too, and its objective (13a) is never more than 2 % worse (issue 14).
+//! The simultaneous scheme against the paper's priority order on random maps. Issue 14 asks
+//! that wherever the ordered scheme finds trajectories the simultaneous one does too, with an
+//! objective (13a) never more than 2 % worse. The first holds on every map measured; the
+//! second on most: over 470 maps of the two families below that both schemes plan (200 of
+//! each sampler, 200 of proptest's six-in-rows maps), 403 are within 0.1 %, 15 more than 2 %
+//! better (up to 41.5 %), 6 more than 2 % worse (up to 29.3 %,
+//! [`known_gaps_of_the_simultaneous_scheme`]). Both schemes find local optima of a
+//! nonconvex problem, and there the simultaneous one settles in another than the ordered
+//! one: started from the ordered plan it keeps it ([`the_rounds_keep_the_ordered_plan`]).
 //!
 //! Of the 57 maps of this seed that both schemes plan, the simultaneous one is at most
 //! 0.15 % worse and up to 2.62 % better. The map where it is best was 5.73 % worse before
@@ -8,8 +15,9 @@
 //! searched paths, planned pairs within 1 cm of each other.
 
 use formation_gs::planner;
+use formation_gs::planner::geometry::Vec2;
 use formation_gs::planner::optimize::{
-    FormationProblem, OptimizeSettings, Scheme, objective, optimize,
+    DroneSolution, FormationProblem, OptimizeSettings, Scheme, objective, optimize,
 };
 use formation_gs::planner::pipeline::problem_for;
 use formation_gs::planner::trajectory::TrajectorySample;
@@ -88,8 +96,18 @@ enum Outcome {
     Ratio(f64),
 }
 
+/// Where the simultaneous rounds start.
+#[derive(Clone, Copy)]
+enum Start {
+    /// From the searched paths, as a plan does.
+    Searched,
+    /// From the ordered scheme's plan, keeping its sides
+    /// ([`OptimizeSettings::keep_sides`]).
+    Ordered,
+}
+
 /// Plans the map with both schemes and compares their objectives (13a).
-fn compare(circles: &[(f64, f64, f64)], formation: Formation) -> Outcome {
+fn compare(circles: &[(f64, f64, f64)], formation: Formation, start: Start) -> Outcome {
     let scenario = Scenario::from_toml_str(&scenario(circles, formation), "random").unwrap();
     // Maps the search cannot cross say nothing about the optimizer.
     let Ok(result) = planner::search(&scenario) else {
@@ -98,37 +116,65 @@ fn compare(circles: &[(f64, f64, f64)], formation: Formation) -> Outcome {
     // Both schemes plan for the same flight margin: with the map, the simultaneous
     // rounds would raise it where the flown curves need more (the ordered scheme leaves
     // that to the pipeline's second pass), and the objectives would not compare.
-    let problem = FormationProblem {
+    let mut problem = FormationProblem {
         obstacles: None,
         ..problem_for(&scenario, &result.aligned)
     };
-    let run = |scheme| {
-        optimize(
-            &problem,
-            &OptimizeSettings {
-                scheme,
-                ..OptimizeSettings::default()
-            },
-        )
+    let settings = |scheme| OptimizeSettings {
+        scheme,
+        keep_sides: matches!(start, Start::Ordered),
+        ..OptimizeSettings::default()
     };
-    let Ok(ordered) = run(Scheme::Ordered) else {
+    let Ok(ordered) = optimize(&problem, &settings(Scheme::Ordered)) else {
         return Outcome::Skipped;
     };
-    let simultaneous = match run(Scheme::Simultaneous) {
+    let o = value(&problem, &ordered.drones);
+    if let Start::Ordered = start {
+        for (drone, plan) in problem.drones.iter_mut().zip(&ordered.drones) {
+            drone.path = plan.trajectory.iter().map(|t| Vec2::from(t.p)).collect();
+        }
+    }
+    let simultaneous = match optimize(&problem, &settings(Scheme::Simultaneous)) {
         Ok(s) => s,
         Err(e) => return Outcome::Infeasible(e.to_string()),
     };
-    let value = |d: &[formation_gs::planner::optimize::DroneSolution]| {
-        let t: Vec<&[TrajectorySample]> = d.iter().map(|s| s.trajectory.as_slice()).collect();
-        objective(&problem, &t)
-    };
-    let (o, s) = (value(&ordered.drones), value(&simultaneous.drones));
+    let s = value(&problem, &simultaneous.drones);
     eprintln!(
         "objective: ordered {o:.1}, simultaneous {s:.1} ({:+.2} %) in {} rounds",
         100.0 * (s / o - 1.0),
         simultaneous.rounds
     );
     Outcome::Ratio(s / o)
+}
+
+/// The objective (13a) of a plan.
+fn value(problem: &FormationProblem, drones: &[DroneSolution]) -> f64 {
+    let t: Vec<&[TrajectorySample]> = drones.iter().map(|s| s.trajectory.as_slice()).collect();
+    objective(problem, &t)
+}
+
+/// The square family's trees: 3–6 of 1–3 m in the middle of the map.
+fn square_trees() -> impl Strategy<Value = Vec<(f64, f64, f64)>> {
+    prop::collection::vec((12.0..28.0f64, 10.0..30.0f64, 1.0..3.0f64), 3..7)
+}
+
+/// The six-in-rows family's trees: 6–11 of 0.8–2.2 m.
+fn row_trees() -> impl Strategy<Value = Vec<(f64, f64, f64)>> {
+    prop::collection::vec((10.0..30.0f64, 8.0..32.0f64, 0.8..2.2f64), 6..12)
+}
+
+/// `n` maps of `trees`, the same on every run.
+fn sample(
+    trees: impl Strategy<Value = Vec<(f64, f64, f64)>>,
+    n: usize,
+) -> Vec<Vec<(f64, f64, f64)>> {
+    use proptest::strategy::ValueTree;
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+    let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[14; 32]);
+    let mut runner = TestRunner::new_with_rng(Config::default(), rng);
+    (0..n)
+        .map(|_| trees.new_tree(&mut runner).expect("a random map").current())
+        .collect()
 }
 
 proptest! {
@@ -141,9 +187,9 @@ proptest! {
 
     #[test]
     fn simultaneous_is_feasible_where_ordered_is(
-        circles in prop::collection::vec((12.0..28.0f64, 10.0..30.0f64, 1.0..3.0f64), 3..7)
+        circles in square_trees()
     ) {
-        match compare(&circles, SQUARE) {
+        match compare(&circles, SQUARE, Start::Searched) {
             Outcome::Skipped => {}
             Outcome::Infeasible(e) => prop_assert!(false, "ordered planned, simultaneous: {e}"),
             Outcome::Ratio(r) => prop_assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0)),
@@ -152,26 +198,19 @@ proptest! {
 }
 
 /// Six UAVs in two rows through 6–11 trees of 0.8–2.2 m, where the rows must thin out and
-/// regroup: the 2 % goal is not met everywhere. Of this sampler's 64 maps both schemes plan
-/// 42; the simultaneous scheme plans every one, 36 within 0.1 % of the ordered objective,
-/// the best 25.5 % below it, one past 2 %: 9.92 % above. Over 200 maps of this sampler and
-/// 200 of proptest's (seed 14) for the same family, 5 of 292 are past 2 % (at most +9.92 %);
-/// before round 1 took the formation's sides, 20 were (up to +107 %), the searched paths'
-/// squeezed or swapped sides sticking through the rounds. The bounds below are what was
-/// measured, so that a regression fails; that map and one proptest's shrinking found are
-/// pinned in [`known_gaps_of_the_simultaneous_scheme`], and the goal stays open (README,
-/// "Not done yet").
+/// regroup. Of this sampler's 64 maps both schemes plan 42; the simultaneous scheme plans
+/// every one, none past 2 % of the ordered objective (the worst 0.23 % above it, the best
+/// 25.5 % below). Over 200 maps of this sampler and 200 of proptest's (seed 14) for the same
+/// family, 4 of 292 are past 2 % (at most +5.84 %). Before round 1 took the formation's
+/// sides 20 were (up to +107 %), the searched paths' squeezed or swapped sides sticking
+/// through the rounds; before the rounds compared only feasible rounds, 5 (a map of these 64
+/// at +9.92 %, [`a_tight_horizon_runs_past_a_chance_match`]). The bounds below are what was
+/// measured, so that a regression fails.
 #[test]
 fn six_in_rows_through_denser_trees() {
-    use proptest::strategy::{Strategy, ValueTree};
-    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
-    let maps = prop::collection::vec((10.0..30.0f64, 8.0..32.0f64, 0.8..2.2f64), 6..12);
-    let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[14; 32]);
-    let mut runner = TestRunner::new_with_rng(Config::default(), rng);
     let mut ratios = Vec::new();
-    for _ in 0..64 {
-        let circles = maps.new_tree(&mut runner).expect("a random map").current();
-        match compare(&circles, ROWS) {
+    for circles in sample(row_trees(), 64) {
+        match compare(&circles, ROWS, Start::Searched) {
             Outcome::Skipped => {}
             Outcome::Infeasible(e) => panic!("ordered planned {circles:?}, simultaneous: {e}"),
             Outcome::Ratio(r) => ratios.push(r),
@@ -191,8 +230,41 @@ fn six_in_rows_through_denser_trees() {
         ratios.len()
     );
     assert!((median - 1.0).abs() < 1e-3, "median {median}");
-    assert!(over <= 1, "{over} maps more than 2 % worse");
-    assert!(worst < 1.11, "worst {worst}");
+    assert!(over == 0, "{over} maps more than 2 % worse");
+    assert!(worst < 1.01, "worst {worst}");
+}
+
+/// Started from the ordered scheme's plan, keeping its sides, the simultaneous rounds keep
+/// it: the split of the separation costs nothing where the two schemes meet, and where the
+/// simultaneous scheme from the searched paths ends worse (the maps of
+/// [`known_gaps_of_the_simultaneous_scheme`]), it has settled in another local optimum of
+/// (13a), one the ordered plan is not near. Over 200 maps of each family's sampler and 200
+/// of proptest's six-in-rows maps (470 that both schemes plan), the worst ended 0.95 %
+/// above the ordered plan, and one 24.5 % below it.
+#[test]
+fn the_rounds_keep_the_ordered_plan() {
+    let maps = [
+        (SQUARE, sample(square_trees(), 32)),
+        (ROWS, sample(row_trees(), 32)),
+    ];
+    let mut ratios = Vec::new();
+    for (formation, maps) in maps {
+        for circles in maps {
+            match compare(&circles, formation, Start::Ordered) {
+                Outcome::Skipped => {}
+                Outcome::Infeasible(e) => panic!("from the ordered plan of {circles:?}: {e}"),
+                Outcome::Ratio(r) => ratios.push(r),
+            }
+        }
+    }
+    let worst = ratios.iter().copied().fold(0.0, f64::max);
+    eprintln!("{} maps, worst {worst:.4}", ratios.len());
+    assert!(ratios.len() >= 40, "only {} maps planned", ratios.len());
+    assert!(
+        worst <= 1.01,
+        "the rounds lost {:+.2} % of the ordered plan",
+        100.0 * (worst - 1.0)
+    );
 }
 
 /// Six in rows crowding at a turn (found by proptest's shrinking in
@@ -211,21 +283,19 @@ const CROWDED: &[(f64, f64, f64)] = &[
 /// [`CROWDED`] with two UAVs 5 cm apart; whole steps plan it, in 16 rounds.
 #[test]
 fn a_crowded_turn_plans_with_whole_steps() {
-    match compare(CROWDED, ROWS) {
+    match compare(CROWDED, ROWS, Start::Searched) {
         Outcome::Skipped => panic!("the ordered scheme no longer plans the crowded turn"),
         Outcome::Infeasible(e) => panic!("ordered planned the crowded turn, simultaneous: {e}"),
         Outcome::Ratio(_) => {}
     }
 }
 
-/// Two maps where the simultaneous scheme misses issue 14's 2 % today (see
-/// [`six_in_rows_through_denser_trees`]). The first, [`CROWDED`], it plans 4.5 % worse in
-/// 16 rounds. The second it plans 9.92 % worse (a tight horizon, 59 points, objective 1.87
-/// million; it settles in 3 rounds). Run with `--ignored`.
+/// A tight horizon (59 points, objective 1.87 million) where the rounds stopped in round 3,
+/// 9.92 % above the ordered plan, when a feasible round's objective came within 0.4 % of
+/// the infeasible round before; the rounds now compare only feasible rounds.
 #[test]
-#[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
-fn known_gaps_of_the_simultaneous_scheme() {
-    let worse = [
+fn a_tight_horizon_runs_past_a_chance_match() {
+    const TIGHT: &[(f64, f64, f64)] = &[
         (25.85, 12.48, 2.04),
         (12.33, 31.30, 1.91),
         (15.45, 8.93, 0.81),
@@ -235,8 +305,31 @@ fn known_gaps_of_the_simultaneous_scheme() {
         (19.82, 10.23, 2.10),
         (16.66, 29.77, 1.83),
     ];
-    for circles in [CROWDED, &worse[..]] {
-        match compare(circles, ROWS) {
+    match compare(TIGHT, ROWS, Start::Searched) {
+        Outcome::Skipped => panic!("the ordered scheme no longer plans the tight horizon"),
+        Outcome::Infeasible(e) => panic!("ordered planned the tight horizon, simultaneous: {e}"),
+        Outcome::Ratio(r) => assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0)),
+    }
+}
+
+/// Two maps where the simultaneous scheme misses issue 14's 2 % today (see
+/// [`six_in_rows_through_denser_trees`]): [`CROWDED`], 4.5 % worse in 16 rounds, and a
+/// square of four looping to its goal through four trees (a map of proptest's 200 for
+/// [`simultaneous_is_feasible_where_ordered_is`], past the 64 it runs), 29.3 % worse:
+/// there UAVs 0 and 3 cross each other's paths at another place of the loop than in the
+/// ordered plan. Started from the ordered plans, the rounds keep them
+/// ([`the_rounds_keep_the_ordered_plan`]). Run with `--ignored`.
+#[test]
+#[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
+fn known_gaps_of_the_simultaneous_scheme() {
+    const LOOP: &[(f64, f64, f64)] = &[
+        (21.34, 29.99, 2.13),
+        (23.19, 24.32, 2.65),
+        (24.70, 26.30, 2.96),
+        (12.67, 29.69, 1.33),
+    ];
+    for (circles, formation) in [(CROWDED, ROWS), (LOOP, SQUARE)] {
+        match compare(circles, formation, Start::Searched) {
             Outcome::Skipped => panic!("the ordered scheme no longer plans {circles:?}"),
             Outcome::Infeasible(e) => panic!("ordered planned {circles:?}, simultaneous: {e}"),
             Outcome::Ratio(r) => assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0)),

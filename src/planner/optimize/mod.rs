@@ -122,14 +122,20 @@ pub struct OptimizeSettings {
     ///
     /// The default takes the whole step. Since round 1 splits along the formation's sides,
     /// the rounds converge undamped on every map measured (the shipped scenarios, swarm16 at
-    /// 21 cruise speeds, 464 random maps of the scheme comparison's two families, 348 of
-    /// them planned by both schemes), and a half step (the default before) left one random
+    /// 21 cruise speeds, 600 random maps of the scheme comparison's two families, the 470
+    /// that both schemes plan in at most 12 rounds), and a half step (the default before) left one random
     /// map unplanned: six UAVs crowding at a turn, two 5 cm apart when the rounds reached
     /// their cap, where the whole step plans it in 16 rounds
     /// (`tests/optimize_schemes.rs`, `a_crowded_turn_plans_with_whole_steps`).
     pub damping: f64,
     /// Worker threads for the simultaneous rounds; 0 = one per available core.
     pub threads: usize,
+    /// The simultaneous scheme's round 1 splits the pairs along the sides of the given
+    /// paths ([`DroneProblem::path`]) as every later round does, instead of along the
+    /// formation's sides with its neighbours held apart: for paths that already keep
+    /// their distance, such as another plan refined. Started so from the ordered scheme's
+    /// plan, the rounds keep it within 1 % (`tests/optimize_schemes.rs`).
+    pub keep_sides: bool,
 }
 
 /// The first round of the simultaneous scheme that is damped.
@@ -144,6 +150,7 @@ impl Default for OptimizeSettings {
             candidate_margin: 0.5,
             damping: 1.0,
             threads: 0,
+            keep_sides: false,
         }
     }
 }

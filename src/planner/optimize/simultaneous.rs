@@ -51,8 +51,8 @@ fn slowest_first(seconds: &[f64]) -> Vec<usize> {
     order
 }
 
-/// The rounds stop once they are feasible and the summed objective changes by less than
-/// this fraction between rounds (or nothing moves more than the tolerance): samples may
+/// The rounds stop once two rounds in a row are feasible and their summed objectives
+/// differ by less than this fraction (or nothing moves more than the tolerance): samples may
 /// still trade centimetres where pairs brush past each other, but the plan no longer
 /// improves.
 const OBJECTIVE_TOLERANCE: f64 = 1e-2;
@@ -80,7 +80,8 @@ pub(super) fn solve(
     let mut change = vec![f64::INFINITY; n_uav];
     let mut seconds = vec![0.0; n_uav];
     let mut round = 0u32;
-    let mut last_objective = f64::INFINITY;
+    // The summed objective of the round before, if that round was feasible.
+    let mut last_feasible: Option<f64> = None;
     loop {
         let threshold = problem.separation_target() + settings.candidate_margin;
         let planes = split_planes(
@@ -88,7 +89,7 @@ pub(super) fn solve(
             &boxes,
             &positions,
             threshold,
-            round == 0,
+            round == 0 && !settings.keep_sides,
             &mut normals,
             threads,
         );
@@ -168,11 +169,15 @@ pub(super) fn solve(
             ms,
             "simultaneous round"
         );
-        let settled =
-            (objective - last_objective).abs() <= OBJECTIVE_TOLERANCE * objective.abs().max(1.0);
-        last_objective = objective;
-        let converged =
-            feasible && !margin_short && (moved < settings.tolerance || (round > 1 && settled));
+        // Only two feasible rounds in a row compare: an infeasible round's objective says
+        // nothing of where the rounds are going (a six-UAV map stopped in round 3, its
+        // objective within 0.4 % of round 2's infeasible one, 9.9 % above the ordered
+        // plan; round 7 is 1.2 % below it).
+        let settled = last_feasible.is_some_and(|last: f64| {
+            (objective - last).abs() <= OBJECTIVE_TOLERANCE * objective.abs().max(1.0)
+        });
+        last_feasible = feasible.then_some(objective);
+        let converged = feasible && !margin_short && (moved < settings.tolerance || settled);
         if converged || round >= settings.max_scp_iterations {
             if !feasible {
                 return Err(too_close(&problem, worst.unwrap_or((0, 0, 0, 0.0))));
