@@ -63,66 +63,10 @@ fn the_whole_flow_plan_fly_watch_record() {
         assert!(names.contains(&"lab-square"), "{names:?}");
 
         let plan = d.plan("lab-square").await;
-        let (status, view) = d.get(&format!("/api/plans/{plan}")).await;
-        assert_eq!(status, 200);
-        assert_eq!(view["drones"], 4);
-        assert!(view["metrics"]["min_separation"].as_f64().unwrap() > 0.0);
-        // L steps of Δt from the first sample to the last (L + 1 samples).
-        let samples = view["plan"]["drones"][0]["trajectory"]
-            .as_array()
-            .unwrap()
-            .len();
-        assert_eq!(view["horizon"].as_u64().unwrap() as usize + 1, samples);
-        let dt = view["plan"]["dt"].as_f64().unwrap();
-        let duration = view["duration_s"].as_f64().unwrap();
-        assert!(
-            (duration - (samples - 1) as f64 * dt).abs() < 1e-9,
-            "{duration} s"
-        );
-        let svg = d
-            .client
-            .get(d.url(&format!("/api/plans/{plan}/svg")))
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(svg.status(), 200);
-        assert_eq!(svg.headers()["content-type"], "image/svg+xml");
-        assert!(svg.text().await.unwrap().contains("<svg"));
+        check_plan_view(&d, plan).await;
 
         // Telemetry from before the start: the events of the whole flight.
-        let watcher = {
-            let addr = d.addr;
-            tokio::spawn(async move {
-                let (mut ws, _) =
-                    tokio_tungstenite::connect_async(format!("ws://{addr}/api/telemetry"))
-                        .await
-                        .expect("websocket");
-                let mut events = Vec::new();
-                let mut positions = Vec::new();
-                let until = Instant::now() + Duration::from_secs(60);
-                while Instant::now() < until {
-                    let Ok(Some(Ok(Message::Text(text)))) =
-                        tokio::time::timeout(Duration::from_secs(5), ws.next()).await
-                    else {
-                        continue;
-                    };
-                    let v: Value = serde_json::from_str(&text).unwrap();
-                    if v["kind"] == "event" {
-                        let done = v["event"]["message"]
-                            .as_str()
-                            .unwrap_or("")
-                            .starts_with("landing → done");
-                        events.push(v["event"].clone());
-                        if done {
-                            break;
-                        }
-                    } else if v["flight"]["state"] == "formation" {
-                        positions.push(v["drones"][0]["position"].clone());
-                    }
-                }
-                (events, positions)
-            })
-        };
+        let watcher = tokio::spawn(watch_flight(d.addr));
         tokio::time::sleep(Duration::from_millis(200)).await;
 
         let (status, started) = d
@@ -147,89 +91,160 @@ fn the_whole_flow_plan_fly_watch_record() {
         assert_eq!(report["drones"].as_array().unwrap().len(), 4);
 
         let (events, positions) = watcher.await.unwrap();
-        let messages: Vec<&str> = events
-            .iter()
-            .filter_map(|e| e["message"].as_str())
-            .collect();
-        for step in [
-            "planned → preflight",
-            "preflight → takeoff",
-            "takeoff → formation",
-            "formation → landing",
-            "landing → done",
-        ] {
-            // The timeline's own lines: the transition, then why (`landing → done: every
-            // drone landed`).
-            assert!(
-                messages.iter().any(|m| m.starts_with(step)),
-                "no `{step}` in {messages:?}"
-            );
-        }
-        assert!(
-            positions.len() >= 10,
-            "{} snapshots in formation",
-            positions.len()
-        );
-        assert_ne!(positions.first(), positions.last(), "drone 1 did not move");
-
-        // The recording: listed, downloadable whole and by range.
-        let name = flight["recording"].as_str().unwrap().to_owned();
-        let (status, list) = d.get("/api/recordings").await;
-        assert_eq!(status, 200);
-        let listed = list
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|r| r["name"] == name.as_str())
-            .unwrap_or_else(|| panic!("{name} not in {list}"));
-        let bytes = listed["bytes"].as_u64().unwrap();
-        let on_disk = std::fs::read(d.recordings.join(&name)).unwrap();
-        assert_eq!(bytes, on_disk.len() as u64);
-        let whole = d
-            .client
-            .get(d.url(&format!("/api/recordings/{name}")))
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(whole.status(), 200);
-        assert_eq!(whole.bytes().await.unwrap().as_ref(), on_disk.as_slice());
-        let part = d
-            .client
-            .get(d.url(&format!("/api/recordings/{name}")))
-            .header("Range", "bytes=0-7")
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(part.status(), 206);
-        assert_eq!(part.bytes().await.unwrap().as_ref(), &on_disk[..8]);
-        // The recording reads back whole, with the flight's events.
-        let recording = formation_gs::recorder::read_recording(&on_disk).unwrap();
-        assert!(recording.plan_present());
-        assert_eq!(recording.scenario(), Some("lab-square"));
-
-        // The report recomputed from the file matches the flight's own, drone by drone.
-        let (status, review) = d.get(&format!("/api/recordings/{name}/report")).await;
-        assert_eq!(status, 200, "{review}");
-        assert_eq!(review["final_state"], "done");
-        for (live, recorded) in report["drones"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .zip(review["drones"].as_array().unwrap())
-        {
-            assert_eq!(live["id"], recorded["id"]);
-            let (a, b) = (
-                live["rms_error_mm"].as_f64().unwrap(),
-                recorded["rms_error_mm"].as_f64().unwrap(),
-            );
-            assert!(
-                (a - b).abs() < 0.01,
-                "drone {}: {a} mm live, {b} mm recorded",
-                live["id"]
-            );
-        }
+        check_timeline(&events, &positions);
+        check_recording(&d, &flight).await;
         d.stop().await;
     });
+}
+
+/// A plan's view: its drones, horizon and duration agree, and its SVG is served.
+async fn check_plan_view(d: &TestDaemon, plan: u64) {
+    let (status, view) = d.get(&format!("/api/plans/{plan}")).await;
+    assert_eq!(status, 200);
+    assert_eq!(view["drones"], 4);
+    assert!(view["metrics"]["min_separation"].as_f64().unwrap() > 0.0);
+    // L steps of Δt from the first sample to the last (L + 1 samples).
+    let samples = view["plan"]["drones"][0]["trajectory"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert_eq!(view["horizon"].as_u64().unwrap() as usize + 1, samples);
+    let dt = view["plan"]["dt"].as_f64().unwrap();
+    let duration = view["duration_s"].as_f64().unwrap();
+    assert!(
+        (duration - (samples - 1) as f64 * dt).abs() < 1e-9,
+        "{duration} s"
+    );
+    let svg = d
+        .client
+        .get(d.url(&format!("/api/plans/{plan}/svg")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(svg.status(), 200);
+    assert_eq!(svg.headers()["content-type"], "image/svg+xml");
+    assert!(svg.text().await.unwrap().contains("<svg"));
+}
+
+/// The events and drone 1's positions in formation that the telemetry socket sends until
+/// the flight lands (at most a minute).
+async fn watch_flight(addr: std::net::SocketAddr) -> (Vec<Value>, Vec<Value>) {
+    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/telemetry"))
+        .await
+        .expect("websocket");
+    let mut events = Vec::new();
+    let mut positions = Vec::new();
+    let until = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < until {
+        let Ok(Some(Ok(Message::Text(text)))) =
+            tokio::time::timeout(Duration::from_secs(5), ws.next()).await
+        else {
+            continue;
+        };
+        let v: Value = serde_json::from_str(&text).unwrap();
+        if v["kind"] == "event" {
+            let done = v["event"]["message"]
+                .as_str()
+                .unwrap_or("")
+                .starts_with("landing → done");
+            events.push(v["event"].clone());
+            if done {
+                break;
+            }
+        } else if v["flight"]["state"] == "formation" {
+            positions.push(v["drones"][0]["position"].clone());
+        }
+    }
+    (events, positions)
+}
+
+/// Every state of a whole flight came over telemetry, and drone 1 moved in formation.
+fn check_timeline(events: &[Value], positions: &[Value]) {
+    let messages: Vec<&str> = events
+        .iter()
+        .filter_map(|e| e["message"].as_str())
+        .collect();
+    for step in [
+        "planned → preflight",
+        "preflight → takeoff",
+        "takeoff → formation",
+        "formation → landing",
+        "landing → done",
+    ] {
+        // The timeline's own lines: the transition, then why (`landing → done: every
+        // drone landed`).
+        assert!(
+            messages.iter().any(|m| m.starts_with(step)),
+            "no `{step}` in {messages:?}"
+        );
+    }
+    assert!(
+        positions.len() >= 10,
+        "{} snapshots in formation",
+        positions.len()
+    );
+    assert_ne!(positions.first(), positions.last(), "drone 1 did not move");
+}
+
+/// The flight's recording: listed, downloadable whole and by range, read back whole, and its
+/// report recomputed from the file matches the flight's own, drone by drone.
+async fn check_recording(d: &TestDaemon, flight: &Value) {
+    let report = &flight["report"];
+    let name = flight["recording"].as_str().unwrap().to_owned();
+    let (status, list) = d.get("/api/recordings").await;
+    assert_eq!(status, 200);
+    let listed = list
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["name"] == name.as_str())
+        .unwrap_or_else(|| panic!("{name} not in {list}"));
+    let bytes = listed["bytes"].as_u64().unwrap();
+    let on_disk = std::fs::read(d.recordings.join(&name)).unwrap();
+    assert_eq!(bytes, on_disk.len() as u64);
+    let whole = d
+        .client
+        .get(d.url(&format!("/api/recordings/{name}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(whole.status(), 200);
+    assert_eq!(whole.bytes().await.unwrap().as_ref(), on_disk.as_slice());
+    let part = d
+        .client
+        .get(d.url(&format!("/api/recordings/{name}")))
+        .header("Range", "bytes=0-7")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(part.status(), 206);
+    assert_eq!(part.bytes().await.unwrap().as_ref(), &on_disk[..8]);
+    // The recording reads back whole, with the flight's events.
+    let recording = formation_gs::recorder::read_recording(&on_disk).unwrap();
+    assert!(recording.plan_present());
+    assert_eq!(recording.scenario(), Some("lab-square"));
+
+    // The report recomputed from the file matches the flight's own, drone by drone.
+    let (status, review) = d.get(&format!("/api/recordings/{name}/report")).await;
+    assert_eq!(status, 200, "{review}");
+    assert_eq!(review["final_state"], "done");
+    for (live, recorded) in report["drones"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(review["drones"].as_array().unwrap())
+    {
+        assert_eq!(live["id"], recorded["id"]);
+        let (a, b) = (
+            live["rms_error_mm"].as_f64().unwrap(),
+            recorded["rms_error_mm"].as_f64().unwrap(),
+        );
+        assert!(
+            (a - b).abs() < 0.01,
+            "drone {}: {a} mm live, {b} mm recorded",
+            live["id"]
+        );
+    }
 }
 
 #[test]
