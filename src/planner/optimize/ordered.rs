@@ -8,7 +8,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
 
 use super::diagnose::{OptimizeError, Violation, explain_infeasible};
-use super::qp::{UavData, solver_settings, status_name};
+use super::qp::{Qp, UavData, solver_settings, status_name};
 use super::separation::{
     HalfPlane, close_intervals, fallback_normal, interval_normal, worst_separation,
 };
@@ -74,53 +74,9 @@ fn solve_one(
         if let Some(pos) = &positions {
             candidates.extend(close_intervals(pos, earlier, threshold));
         }
-        // Intervals run in order, so a run of violated intervals can keep one side.
-        let mut planes: Vec<HalfPlane> = Vec::with_capacity(2 * candidates.len());
-        let mut prev: Option<(usize, usize, Vec2)> = None;
-        for &(j, k) in &candidates {
-            let traj = earlier[j];
-            let prev_n = prev.and_then(|(pj, pk, n)| (pj == j && pk + 1 == k).then_some(n));
-            let nrm = match &positions {
-                Some(pos) => interval_normal(&data, pos, traj, j, k, prev_n),
-                None => fallback_normal(problem, i, j, k),
-            };
-            prev = Some((j, k, nrm));
-            for kk in [k, k + 1] {
-                planes.push(HalfPlane {
-                    j,
-                    k: kk,
-                    n: nrm,
-                    other: vec2(traj[kk].p),
-                    distance: problem.separation_target(),
-                    far: false,
-                });
-            }
-        }
-
+        let planes = earlier_planes(&data, positions.as_deref(), earlier, &candidates);
         let qp = data.build(&planes, false);
-        // Reuse the factorization structure when the pattern is unchanged.
-        let reuse =
-            matches!(&solver, Some((_, a)) if a.colptr == qp.a.colptr && a.rowval == qp.a.rowval);
-        if reuse {
-            if let Some((s, a)) = solver.as_mut() {
-                let updated = s.update_A(&qp.a).and_then(|()| s.update_b(&qp.b));
-                if updated.is_err() {
-                    solver = None;
-                } else {
-                    *a = qp.a.clone();
-                }
-            }
-        } else {
-            solver = None;
-        }
-        if solver.is_none() {
-            let s = DefaultSolver::new(&qp.p, &qp.c, &qp.a, &qp.b, &qp.cones, solver_settings())
-                .map_err(|e| OptimizeError::Input(format!("UAV {}: {e}", drone.id)))?;
-            solver = Some((s, qp.a.clone()));
-        }
-        let Some((s, _)) = solver.as_mut() else {
-            unreachable!("solver was just created")
-        };
+        let s = solver_for(&mut solver, &qp, drone.id)?;
         s.solve();
         scp += 1;
         total_ipm += s.solution.iterations;
@@ -183,5 +139,68 @@ fn solve_one(
                 },
             ));
         }
+    }
+}
+
+/// The half-planes UAV i keeps from the earlier UAVs' samples over the candidate intervals
+/// (j, k), linearized at its `positions` (the formation's side on the first pass). The
+/// intervals run in order, so a run of violated intervals can keep one side.
+fn earlier_planes(
+    data: &UavData,
+    positions: Option<&[Vec2]>,
+    earlier: &[&[TrajectorySample]],
+    candidates: &BTreeSet<(usize, usize)>,
+) -> Vec<HalfPlane> {
+    let problem = data.problem;
+    let mut planes: Vec<HalfPlane> = Vec::with_capacity(2 * candidates.len());
+    let mut prev: Option<(usize, usize, Vec2)> = None;
+    for &(j, k) in candidates {
+        let traj = earlier[j];
+        let prev_n = prev.and_then(|(pj, pk, n)| (pj == j && pk + 1 == k).then_some(n));
+        let nrm = match positions {
+            Some(pos) => interval_normal(data, pos, traj, j, k, prev_n),
+            None => fallback_normal(problem, data.i, j, k),
+        };
+        prev = Some((j, k, nrm));
+        for kk in [k, k + 1] {
+            planes.push(HalfPlane {
+                j,
+                k: kk,
+                n: nrm,
+                other: vec2(traj[kk].p),
+                distance: problem.separation_target(),
+                far: false,
+            });
+        }
+    }
+    planes
+}
+
+/// The solver for `qp`: the previous one with its data updated where the constraint
+/// matrix keeps its pattern (its factorization structure is reused), else a new one.
+fn solver_for<'s>(
+    solver: &'s mut Option<(DefaultSolver<f64>, CscMatrix<f64>)>,
+    qp: &Qp,
+    id: u32,
+) -> Result<&'s mut DefaultSolver<f64>, OptimizeError> {
+    let reuse =
+        matches!(&*solver, Some((_, a)) if a.colptr == qp.a.colptr && a.rowval == qp.a.rowval);
+    if reuse && let Some((s, a)) = solver.as_mut() {
+        if s.update_A(&qp.a).and_then(|()| s.update_b(&qp.b)).is_ok() {
+            *a = qp.a.clone();
+        } else {
+            *solver = None;
+        }
+    } else {
+        *solver = None;
+    }
+    if solver.is_none() {
+        let s = DefaultSolver::new(&qp.p, &qp.c, &qp.a, &qp.b, &qp.cones, solver_settings())
+            .map_err(|e| OptimizeError::Input(format!("UAV {id}: {e}")))?;
+        *solver = Some((s, qp.a.clone()));
+    }
+    match solver.as_mut() {
+        Some((s, _)) => Ok(s),
+        None => unreachable!("solver was just created"),
     }
 }
