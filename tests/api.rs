@@ -115,12 +115,7 @@ async fn check_plan_view(d: &TestDaemon, plan: u64) {
         (duration - (samples - 1) as f64 * dt).abs() < 1e-9,
         "{duration} s"
     );
-    let svg = d
-        .client
-        .get(d.url(&format!("/api/plans/{plan}/svg")))
-        .send()
-        .await
-        .unwrap();
+    let svg = d.get_raw(&format!("/api/plans/{plan}/svg")).await;
     assert_eq!(svg.status(), 200);
     assert_eq!(svg.headers()["content-type"], "image/svg+xml");
     assert!(svg.text().await.unwrap().contains("<svg"));
@@ -202,12 +197,7 @@ async fn check_recording(d: &TestDaemon, flight: &Value) {
     let bytes = listed["bytes"].as_u64().unwrap();
     let on_disk = std::fs::read(d.recordings.join(&name)).unwrap();
     assert_eq!(bytes, on_disk.len() as u64);
-    let whole = d
-        .client
-        .get(d.url(&format!("/api/recordings/{name}")))
-        .send()
-        .await
-        .unwrap();
+    let whole = d.get_raw(&format!("/api/recordings/{name}")).await;
     assert_eq!(whole.status(), 200);
     assert_eq!(whole.bytes().await.unwrap().as_ref(), on_disk.as_slice());
     let part = d
@@ -228,20 +218,27 @@ async fn check_recording(d: &TestDaemon, flight: &Value) {
     let (status, review) = d.get(&format!("/api/recordings/{name}/report")).await;
     assert_eq!(status, 200, "{review}");
     assert_eq!(review["final_state"], "done");
-    for (live, recorded) in report["drones"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip(review["drones"].as_array().unwrap())
-    {
-        assert_eq!(live["id"], recorded["id"]);
+    same_tracking(report, &review, 0.01, "recorded");
+}
+
+/// Each drone of report `other` tracked the plan as in the `live` report: the same drones,
+/// their RMS errors within `mm`.
+fn same_tracking(live: &Value, other: &Value, mm: f64, what: &str) {
+    let (a, b) = (&live["drones"], &other["drones"]);
+    assert_eq!(
+        a.as_array().map(Vec::len),
+        b.as_array().map(Vec::len),
+        "{other}"
+    );
+    for (live, again) in a.as_array().unwrap().iter().zip(b.as_array().unwrap()) {
+        assert_eq!(live["id"], again["id"]);
         let (a, b) = (
             live["rms_error_mm"].as_f64().unwrap(),
-            recorded["rms_error_mm"].as_f64().unwrap(),
+            again["rms_error_mm"].as_f64().unwrap(),
         );
         assert!(
-            (a - b).abs() < 0.01,
-            "drone {}: {a} mm live, {b} mm recorded",
+            (a - b).abs() < mm,
+            "drone {}: {a} mm live, {b} mm {what}",
             live["id"]
         );
     }
@@ -313,22 +310,7 @@ fn a_replay_flies_a_recording_again_and_refuses_what_is_not_one() {
         let drones = replay["report"]["drones"].as_array().unwrap();
         assert_eq!(drones.len(), 4, "{replay}");
         // The detectors saw the recorded poses: each drone tracked the plan as it did live.
-        for (live, again) in flight["report"]["drones"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .zip(drones)
-        {
-            let (a, b) = (
-                live["rms_error_mm"].as_f64().unwrap(),
-                again["rms_error_mm"].as_f64().unwrap(),
-            );
-            assert!(
-                (a - b).abs() < 20.0,
-                "drone {}: live {a} mm, replay {b} mm",
-                live["id"]
-            );
-        }
+        same_tracking(&flight["report"], &replay["report"], 20.0, "replayed");
         d.stop().await;
     });
 }

@@ -283,10 +283,16 @@ const CROWDED: &[(f64, f64, f64)] = &[
 /// [`CROWDED`] with two UAVs 5 cm apart; whole steps plan it, in 16 rounds.
 #[test]
 fn a_crowded_turn_plans_with_whole_steps() {
-    match compare(CROWDED, ROWS, Start::Searched) {
-        Outcome::Skipped => panic!("the ordered scheme no longer plans the crowded turn"),
-        Outcome::Infeasible(e) => panic!("ordered planned the crowded turn, simultaneous: {e}"),
-        Outcome::Ratio(_) => {}
+    planned_ratio(CROWDED, ROWS, "the crowded turn");
+}
+
+/// The simultaneous objective over the ordered one on a map both schemes must plan (from
+/// the searched paths); panics naming `what` where one does not.
+fn planned_ratio(circles: &[(f64, f64, f64)], formation: Formation, what: &str) -> f64 {
+    match compare(circles, formation, Start::Searched) {
+        Outcome::Skipped => panic!("the ordered scheme no longer plans {what}"),
+        Outcome::Infeasible(e) => panic!("ordered planned {what}, simultaneous: {e}"),
+        Outcome::Ratio(r) => r,
     }
 }
 
@@ -305,11 +311,8 @@ fn a_tight_horizon_runs_past_a_chance_match() {
         (19.82, 10.23, 2.10),
         (16.66, 29.77, 1.83),
     ];
-    match compare(TIGHT, ROWS, Start::Searched) {
-        Outcome::Skipped => panic!("the ordered scheme no longer plans the tight horizon"),
-        Outcome::Infeasible(e) => panic!("ordered planned the tight horizon, simultaneous: {e}"),
-        Outcome::Ratio(r) => assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0)),
-    }
+    let r = planned_ratio(TIGHT, ROWS, "the tight horizon");
+    assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0));
 }
 
 /// Two maps where the simultaneous scheme misses issue 14's 2 % today (see
@@ -329,10 +332,11 @@ fn known_gaps_of_the_simultaneous_scheme() {
         (12.67, 29.69, 1.33),
     ];
     for (circles, formation) in [(CROWDED, ROWS), (LOOP, SQUARE)] {
-        match compare(circles, formation, Start::Searched) {
-            Outcome::Skipped => panic!("the ordered scheme no longer plans {circles:?}"),
-            Outcome::Infeasible(e) => panic!("ordered planned {circles:?}, simultaneous: {e}"),
-            Outcome::Ratio(r) => assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0)),
-        }
+        let r = planned_ratio(circles, formation, &format!("{circles:?}"));
+        assert!(
+            r <= 1.02,
+            "{circles:?}: simultaneous {:+.2} %",
+            100.0 * (r - 1.0)
+        );
     }
 }

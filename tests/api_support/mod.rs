@@ -86,6 +86,11 @@ impl TestDaemon {
         format!("http://{}{path}", self.addr)
     }
 
+    /// A GET's whole response, for bodies that are not JSON.
+    pub async fn get_raw(&self, path: &str) -> reqwest::Response {
+        self.client.get(self.url(path)).send().await.expect("GET")
+    }
+
     pub async fn get(&self, path: &str) -> (u16, Value) {
         let r = self.client.get(self.url(path)).send().await.expect("GET");
         let status = r.status().as_u16();
