@@ -4,9 +4,10 @@
 //! second on most: over 470 maps of the two families below that both schemes plan (200 of
 //! each sampler, 200 of proptest's six-in-rows maps), 403 are within 0.1 %, 15 more than 2 %
 //! better (up to 41.5 %), 6 more than 2 % worse (up to 29.3 %,
-//! [`known_gaps_of_the_simultaneous_scheme`]). Both schemes find local optima of a
-//! nonconvex problem, and there the simultaneous one settles in another than the ordered
-//! one: started from the ordered plan it keeps it ([`the_rounds_keep_the_ordered_plan`]).
+//! [`known_gaps_of_the_simultaneous_scheme`]). Both schemes stop at fixed points of their
+//! iterations, and the simultaneous rounds have more of them: where both UAVs of a pair
+//! press on their dividing line, any place of the line is one (README, "Not done yet").
+//! Started from the ordered plan, they keep it ([`the_rounds_keep_the_ordered_plan`]).
 //!
 //! Of the 57 maps of this seed that both schemes plan, the simultaneous one is at most
 //! 0.15 % worse and up to 2.62 % better. The map where it is best was 5.73 % worse before
@@ -237,8 +238,9 @@ fn six_in_rows_through_denser_trees() {
 /// Started from the ordered scheme's plan, keeping its sides, the simultaneous rounds keep
 /// it: the split of the separation costs nothing where the two schemes meet, and where the
 /// simultaneous scheme from the searched paths ends worse (the maps of
-/// [`known_gaps_of_the_simultaneous_scheme`]), it has settled in another local optimum of
-/// (13a), one the ordered plan is not near. Over 200 maps of each family's sampler and 200
+/// [`known_gaps_of_the_simultaneous_scheme`]), its rounds stopped at another of their fixed
+/// points: a pair crossing at another place, or a dividing line that both UAVs press on,
+/// left where the rounds put it. Over 200 maps of each family's sampler and 200
 /// of proptest's six-in-rows maps (470 that both schemes plan), the worst ended 0.95 %
 /// above the ordered plan, and one 24.5 % below it.
 #[test]
