@@ -121,12 +121,11 @@ fn compare(circles: &[(f64, f64, f64)], formation: Formation, start: Start) -> O
         obstacles: None,
         ..problem_for(&scenario, &result.aligned)
     };
-    let settings = |scheme| OptimizeSettings {
-        scheme,
-        keep_sides: matches!(start, Start::Ordered),
+    let ordered_settings = OptimizeSettings {
+        scheme: Scheme::Ordered,
         ..OptimizeSettings::default()
     };
-    let Ok(ordered) = optimize(&problem, &settings(Scheme::Ordered)) else {
+    let Ok(ordered) = optimize(&problem, &ordered_settings) else {
         return Outcome::Skipped;
     };
     let o = value(&problem, &ordered.drones);
@@ -135,7 +134,11 @@ fn compare(circles: &[(f64, f64, f64)], formation: Formation, start: Start) -> O
             drone.path = plan.trajectory.iter().map(|t| Vec2::from(t.p)).collect();
         }
     }
-    let simultaneous = match optimize(&problem, &settings(Scheme::Simultaneous)) {
+    let settings = OptimizeSettings {
+        keep_sides: matches!(start, Start::Ordered),
+        ..OptimizeSettings::default()
+    };
+    let simultaneous = match optimize(&problem, &settings) {
         Ok(s) => s,
         Err(e) => return Outcome::Infeasible(e.to_string()),
     };

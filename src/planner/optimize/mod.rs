@@ -122,10 +122,10 @@ pub struct OptimizeSettings {
     ///
     /// The default takes the whole step. Since round 1 splits along the formation's sides,
     /// the rounds converge undamped on every map measured (the shipped scenarios, swarm16 at
-    /// 21 cruise speeds, 600 random maps of the scheme comparison's two families, the 470
-    /// that both schemes plan in at most 12 rounds), and a half step (the default before) left one random
-    /// map unplanned: six UAVs crowding at a turn, two 5 cm apart when the rounds reached
-    /// their cap, where the whole step plans it in 16 rounds
+    /// 21 cruise speeds, 600 random maps of the scheme comparison's two families: the 470
+    /// that both schemes plan, in at most 12 rounds), and a half step (the default before)
+    /// left one random map unplanned: six UAVs crowding at a turn, two 5 cm apart when the
+    /// rounds reached their cap, where the whole step plans it in 16 rounds
     /// (`tests/optimize_schemes.rs`, `a_crowded_turn_plans_with_whole_steps`).
     pub damping: f64,
     /// Worker threads for the simultaneous rounds; 0 = one per available core.

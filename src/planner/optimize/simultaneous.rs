@@ -24,8 +24,8 @@ use super::qp::{FixedQp, Layout, Qp, RowKind, UavData, solver_settings, status_n
 use super::separation::HalfPlane;
 use super::split::{split_planes, worst_pair};
 use super::{
-    DAMPED_FROM, FormationProblem, OptimizeSettings, Optimized, Scheme, ScpStatus, finish,
-    formation_targets, sample_boxes,
+    DAMPED_FROM, DroneSolution, FormationProblem, OptimizeSettings, Optimized, Scheme, ScpStatus,
+    finish, formation_targets, sample_boxes,
 };
 use crate::planner::geometry::{Rect, Vec2};
 use crate::planner::parallel;
@@ -67,18 +67,9 @@ pub(super) fn solve(
     let mut boxes = Cow::Borrowed(given_boxes);
     let n_uav = problem.drones.len();
     let threads = parallel::threads(settings.threads, n_uav);
-    let layouts: Vec<Layout> = (0..n_uav).map(|i| Layout::new(&problem, i)).collect();
-
-    // Round 0 linearizes around the searched paths, which keep the formation's spacing
-    // (or R_safe, where it is squeezed) wherever the map lets them.
-    let mut positions: Vec<Vec<Vec2>> = problem.drones.iter().map(|d| d.path.clone()).collect();
-    let mut fixed = fixed_parts(&problem, &boxes, &positions, threads);
-    let mut states: Vec<Option<Vec<f64>>> = vec![None; n_uav];
+    let mut at = Iterates::start(&problem);
+    let mut fixed = fixed_parts(&problem, &boxes, &at.positions, threads);
     let mut normals = HashMap::new();
-    let mut solves = vec![0u32; n_uav];
-    let mut ipm = vec![0u32; n_uav];
-    let mut change = vec![f64::INFINITY; n_uav];
-    let mut seconds = vec![0.0; n_uav];
     let mut round = 0u32;
     // The summed objective of the round before, if that round was feasible.
     let mut last_feasible: Option<f64> = None;
@@ -87,72 +78,39 @@ pub(super) fn solve(
         let planes = split_planes(
             &problem,
             &boxes,
-            &positions,
+            &at.positions,
             threshold,
             round == 0 && !settings.keep_sides,
             &mut normals,
             threads,
         );
-        let references: Vec<Vec<f64>> = (0..n_uav)
-            .map(|i| {
-                states[i]
-                    .clone()
-                    .unwrap_or_else(|| layouts[i].columns_at(&positions[i]))
-            })
-            .collect();
-        let idle: Vec<bool> = (0..n_uav)
-            .map(|i| {
-                let quiet = |j: usize| change[j] < settings.tolerance;
-                quiet(i) && (i == 0 || quiet(i - 1)) && planes[i].iter().all(|h| quiet(h.j))
-            })
-            .collect();
+        let references = at.references();
+        let idle = at.idle(&planes, settings.tolerance);
         let round_data = Round {
             idle: &idle,
             problem: &problem,
             boxes: &boxes,
             fixed: &fixed,
-            positions: &positions,
+            positions: &at.positions,
             planes: &planes,
             references: &references,
         };
         let started = std::time::Instant::now();
-        let solved = run_round(&round_data, &slowest_first(&seconds), threads)?;
+        let solved = run_round(&round_data, &slowest_first(&at.seconds), threads)?;
         let ms = started.elapsed().as_secs_f64() * 1e3;
         round += 1;
-        let mut objective = 0.0;
         let step = if round > DAMPED_FROM {
             settings.damping.clamp(0.0, 1.0)
         } else {
             1.0
         };
-        for (i, (solution, took)) in solved.into_iter().enumerate() {
-            let UavSolution {
-                mut x,
-                iterations,
-                objective: value,
-            } = solution;
-            seconds[i] = took;
-            objective += value;
-            solves[i] += 1;
-            ipm[i] += iterations;
-            // The state only: the slack columns vary with the planes.
-            x.truncate(layouts[i].columns());
-            let x = damped(states[i].as_deref(), x, step);
-            let pos = layouts[i].positions(&x);
-            change[i] = pos
-                .iter()
-                .zip(&positions[i])
-                .map(|(a, b)| (a - b).norm())
-                .fold(0.0, f64::max);
-            positions[i] = pos;
-            states[i] = Some(x);
-        }
-        let worst = worst_pair(&positions);
+        let objective = at.take(solved, step);
+        let worst = worst_pair(&at.positions);
         let feasible = worst.is_none_or(|w| w.3 >= problem.r_safe);
-        let moved = change.iter().copied().fold(0.0, f64::max);
+        let moved = at.change.iter().copied().fold(0.0, f64::max);
         let deviation = match &problem.obstacles {
             Some(obstacles) if round >= MARGIN_CHECKED_FROM => {
-                uncovered_deviation(&problem, obstacles, &positions)
+                uncovered_deviation(&problem, obstacles, &at.positions)
             }
             _ => 0.0,
         };
@@ -187,14 +145,8 @@ pub(super) fn solve(
             } else {
                 ScpStatus::IterationCap
             };
-            let drones = (0..n_uav)
-                .map(|i| {
-                    let counts = (solves[i], ipm[i]);
-                    finish(&problem, i, states[i].as_deref(), counts, status, change[i])
-                })
-                .collect();
             return Ok(Optimized {
-                drones,
+                drones: at.finish(&problem, status),
                 scheme: Scheme::Simultaneous,
                 rounds: round,
                 flight_margin: problem.flight_margin,
@@ -205,8 +157,100 @@ pub(super) fn solve(
             // with a quarter more than they strayed.
             problem.to_mut().flight_margin = MARGIN_GROWTH * deviation;
             boxes = Cow::Owned(sample_boxes(&problem)?);
-            fixed = fixed_parts(&problem, &boxes, &positions, threads);
+            fixed = fixed_parts(&problem, &boxes, &at.positions, threads);
         }
+    }
+}
+
+/// Every UAV's iterate over the rounds, and what its solves cost.
+struct Iterates {
+    layouts: Vec<Layout>,
+    /// The positions of the last round (before round 1: the searched paths, which keep
+    /// the formation's spacing, or R_safe where it is squeezed, wherever the map lets them).
+    positions: Vec<Vec<Vec2>>,
+    /// The state columns of the last round (none before round 1).
+    states: Vec<Option<Vec<f64>>>,
+    /// How far each UAV's samples moved at most in the last round, m.
+    change: Vec<f64>,
+    /// The seconds each UAV's QP took in the last round ([`slowest_first`]).
+    seconds: Vec<f64>,
+    /// QP solves and interior-point iterations per UAV.
+    solves: Vec<u32>,
+    ipm: Vec<u32>,
+}
+
+impl Iterates {
+    fn start(problem: &FormationProblem) -> Self {
+        let n = problem.drones.len();
+        Self {
+            layouts: (0..n).map(|i| Layout::new(problem, i)).collect(),
+            positions: problem.drones.iter().map(|d| d.path.clone()).collect(),
+            states: vec![None; n],
+            change: vec![f64::INFINITY; n],
+            seconds: vec![0.0; n],
+            solves: vec![0; n],
+            ipm: vec![0; n],
+        }
+    }
+
+    /// Each UAV's last state, or its columns at its positions before round 1.
+    fn references(&self) -> Vec<Vec<f64>> {
+        (0..self.positions.len())
+            .map(|i| {
+                self.states[i]
+                    .clone()
+                    .unwrap_or_else(|| self.layouts[i].columns_at(&self.positions[i]))
+            })
+            .collect()
+    }
+
+    /// The UAVs that, with their formation neighbour and every separation partner in
+    /// `planes`, moved less than `tolerance` in the last round ([`Round::idle`]).
+    fn idle(&self, planes: &[Vec<HalfPlane>], tolerance: f64) -> Vec<bool> {
+        let quiet = |j: usize| self.change[j] < tolerance;
+        (0..self.positions.len())
+            .map(|i| quiet(i) && (i == 0 || quiet(i - 1)) && planes[i].iter().all(|h| quiet(h.j)))
+            .collect()
+    }
+
+    /// Takes a round's solutions (in drone order, with their seconds), each a `step` of the
+    /// way from the last state; returns their summed objective.
+    fn take(&mut self, solved: Vec<(UavSolution, f64)>, step: f64) -> f64 {
+        let mut objective = 0.0;
+        for (i, (solution, took)) in solved.into_iter().enumerate() {
+            let UavSolution {
+                mut x,
+                iterations,
+                objective: value,
+            } = solution;
+            self.seconds[i] = took;
+            objective += value;
+            self.solves[i] += 1;
+            self.ipm[i] += iterations;
+            // The state only: the slack columns vary with the planes.
+            x.truncate(self.layouts[i].columns());
+            let x = damped(self.states[i].as_deref(), x, step);
+            let pos = self.layouts[i].positions(&x);
+            self.change[i] = pos
+                .iter()
+                .zip(&self.positions[i])
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            self.positions[i] = pos;
+            self.states[i] = Some(x);
+        }
+        objective
+    }
+
+    /// Every UAV's solution from its last state.
+    fn finish(&self, problem: &FormationProblem, status: ScpStatus) -> Vec<DroneSolution> {
+        (0..self.positions.len())
+            .map(|i| {
+                let counts = (self.solves[i], self.ipm[i]);
+                let x = self.states[i].as_deref();
+                finish(problem, i, x, counts, status, self.change[i])
+            })
+            .collect()
     }
 }
 
