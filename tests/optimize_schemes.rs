@@ -2,15 +2,17 @@
 //! that wherever the ordered scheme finds trajectories the simultaneous one does too, with an
 //! objective (13a) never more than 2 % worse. The first holds on every map measured; the
 //! second on most: over 470 maps of the two families below that both schemes plan (200 of
-//! each sampler, 200 of proptest's six-in-rows maps), 403 are within 0.1 %, 15 more than 2 %
-//! better (up to 41.5 %), 6 more than 2 % worse (up to 29.3 %,
+//! each sampler, 200 of proptest's six-in-rows maps), 423 are within 0.1 %, 18 more than 2 %
+//! better (up to 42.0 %), 3 more than 2 % worse (up to 16.3 %,
 //! [`known_gaps_of_the_simultaneous_scheme`]). Both schemes stop at fixed points of their
 //! iterations, and the simultaneous rounds have more of them: where both UAVs of a pair
-//! press on their dividing line, any place of the line is one (README, "Not done yet").
-//! Started from the ordered plan, they keep it ([`the_rounds_keep_the_ordered_plan`]).
+//! press on their dividing line, any place of the line is one. The joint stage solves such
+//! UAVs together and moves the line ([`the_joint_stage_moves_a_pressed_line`]; without it 6
+//! of the 470 were past 2 %, up to 29.3 %). Started from the ordered plan, the rounds keep it
+//! ([`the_rounds_keep_the_ordered_plan`]).
 //!
 //! Of the 57 maps of this seed that both schemes plan, the simultaneous one is at most
-//! 0.15 % worse and up to 2.62 % better. The map where it is best was 5.73 % worse before
+//! 0.15 % worse and up to 2.83 % better. The map where it is best was 5.73 % worse before
 //! round 1 held the formation's neighbours apart (`split_planes`' wide split): there the
 //! formation compresses through the trees, and round 1's QPs, seeing no other UAV near the
 //! searched paths, planned pairs within 1 cm of each other.
@@ -109,6 +111,16 @@ enum Start {
 
 /// Plans the map with both schemes and compares their objectives (13a).
 fn compare(circles: &[(f64, f64, f64)], formation: Formation, start: Start) -> Outcome {
+    compare_with(circles, formation, start, OptimizeSettings::default())
+}
+
+/// [`compare`] with the simultaneous scheme's `settings` (`keep_sides` set by `start`).
+fn compare_with(
+    circles: &[(f64, f64, f64)],
+    formation: Formation,
+    start: Start,
+    settings: OptimizeSettings,
+) -> Outcome {
     let scenario = Scenario::from_toml_str(&scenario(circles, formation), "random").unwrap();
     // Maps the search cannot cross say nothing about the optimizer.
     let Ok(result) = planner::search(&scenario) else {
@@ -136,7 +148,7 @@ fn compare(circles: &[(f64, f64, f64)], formation: Formation, start: Start) -> O
     }
     let settings = OptimizeSettings {
         keep_sides: matches!(start, Start::Ordered),
-        ..OptimizeSettings::default()
+        ..settings
     };
     let simultaneous = match optimize(&problem, &settings) {
         Ok(s) => s,
@@ -144,9 +156,10 @@ fn compare(circles: &[(f64, f64, f64)], formation: Formation, start: Start) -> O
     };
     let s = value(&problem, &simultaneous.drones);
     eprintln!(
-        "objective: ordered {o:.1}, simultaneous {s:.1} ({:+.2} %) in {} rounds",
+        "objective: ordered {o:.1}, simultaneous {s:.1} ({:+.2} %) in {} rounds, {} UAVs joined",
         100.0 * (s / o - 1.0),
-        simultaneous.rounds
+        simultaneous.rounds,
+        simultaneous.joined
     );
     Outcome::Ratio(s / o)
 }
@@ -203,9 +216,10 @@ proptest! {
 
 /// Six UAVs in two rows through 6–11 trees of 0.8–2.2 m, where the rows must thin out and
 /// regroup. Of this sampler's 64 maps both schemes plan 42; the simultaneous scheme plans
-/// every one, none past 2 % of the ordered objective (the worst 0.23 % above it, the best
-/// 25.5 % below). Over 200 maps of this sampler and 200 of proptest's (seed 14) for the same
-/// family, 4 of 292 are past 2 % (at most +5.84 %). Before round 1 took the formation's
+/// every one, none past 2 % of the ordered objective (the worst 0.01 % above it, the best
+/// 25.7 % below; 0.23 % and 25.5 % without the joint stage). Over 200 maps of this sampler
+/// and 200 of proptest's (seed 14) for the same family, 1 of 292 is past 2 % (+3.95 %; 4
+/// without the joint stage, up to +5.84 %). Before round 1 took the formation's
 /// sides 20 were (up to +107 %), the searched paths' squeezed or swapped sides sticking
 /// through the rounds; before the rounds compared only feasible rounds, 5 (a map of these 64
 /// at +9.92 %, [`a_tight_horizon_runs_past_a_chance_match`]). The bounds below are what was
@@ -235,7 +249,7 @@ fn six_in_rows_through_denser_trees() {
     );
     assert!((median - 1.0).abs() < 1e-3, "median {median}");
     assert!(over == 0, "{over} maps more than 2 % worse");
-    assert!(worst < 1.01, "worst {worst}");
+    assert!(worst < 1.005, "worst {worst}");
 }
 
 /// Started from the ordered scheme's plan, keeping its sides, the simultaneous rounds keep
@@ -301,6 +315,45 @@ fn planned_ratio(circles: &[(f64, f64, f64)], formation: Formation, what: &str) 
     }
 }
 
+/// Six in rows where two UAVs squeeze between trees pressing on their dividing line: the
+/// rounds alone stop 5.8 % above the ordered plan (UAV 2's term 75.7 k against 69.9 k),
+/// since any place of a line both press is a fixed point of theirs; the joint stage solves
+/// the pressed UAVs together and ends 0.8 % below it.
+#[test]
+fn the_joint_stage_moves_a_pressed_line() {
+    const SQUEEZE: &[(f64, f64, f64)] = &[
+        (26.12, 26.71, 2.19),
+        (23.98, 19.82, 2.02),
+        (18.41, 25.52, 1.68),
+        (12.03, 19.51, 1.04),
+        (25.70, 21.23, 1.78),
+        (21.93, 22.33, 1.89),
+    ];
+    let ratio = |joint_cluster| {
+        let settings = OptimizeSettings {
+            joint_cluster,
+            ..OptimizeSettings::default()
+        };
+        match compare_with(SQUEEZE, ROWS, Start::Searched, settings) {
+            Outcome::Ratio(r) => r,
+            Outcome::Skipped => panic!("the ordered scheme no longer plans the squeeze"),
+            Outcome::Infeasible(e) => panic!("the simultaneous scheme: {e}"),
+        }
+    };
+    let rounds_only = ratio(0);
+    let joined = ratio(OptimizeSettings::default().joint_cluster);
+    assert!(
+        rounds_only > 1.05,
+        "the rounds alone: {:+.2} % (the map no longer shows a pressed line)",
+        100.0 * (rounds_only - 1.0)
+    );
+    assert!(
+        joined < 1.0,
+        "with the joint stage: {:+.2} %",
+        100.0 * (joined - 1.0)
+    );
+}
+
 /// A tight horizon (59 points, objective 1.87 million) where the rounds stopped in round 3,
 /// 9.92 % above the ordered plan, when a feasible round's objective came within 0.4 % of
 /// the infeasible round before; the rounds now compare only feasible rounds.
@@ -320,15 +373,17 @@ fn a_tight_horizon_runs_past_a_chance_match() {
     assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0));
 }
 
-/// Two maps where the simultaneous scheme misses issue 14's 2 % today (see
-/// [`six_in_rows_through_denser_trees`]): [`CROWDED`], 4.5 % worse in 16 rounds, and a
-/// square of four looping to its goal through four trees (a map of proptest's 200 for
-/// [`simultaneous_is_feasible_where_ordered_is`], past the 64 it runs), 29.3 % worse:
-/// there UAVs 0 and 3 cross each other's paths at another place of the loop than in the
-/// ordered plan. Started from the ordered plans, the rounds keep them
-/// ([`the_rounds_keep_the_ordered_plan`]). Run with `--ignored`.
+/// The three maps where the simultaneous scheme misses issue 14's 2 % today (see
+/// [`six_in_rows_through_denser_trees`]), each at a fixed point of the rounds and the joint
+/// stage: a square of four looping to its goal through four trees (a map of proptest's 200
+/// for [`simultaneous_is_feasible_where_ordered_is`], past the 64 it runs), 16.3 % worse
+/// (29.3 % without the joint stage): UAVs 0 and 3 cross each other's paths at another place
+/// of the loop than in the ordered plan; a square through three trees, 2.4 % (7.4 %); and
+/// six in rows through nine, 3.9 % (5.4 %). Started from the ordered plans, the rounds keep
+/// them ([`the_rounds_keep_the_ordered_plan`]). [`CROWDED`] was one, 4.5 % worse; the
+/// joint stage ends it 0.7 % worse. Run with `--ignored`.
 #[test]
-#[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
+#[ignore = "issue 14: three maps where the simultaneous scheme is more than 2 % worse"]
 fn known_gaps_of_the_simultaneous_scheme() {
     const LOOP: &[(f64, f64, f64)] = &[
         (21.34, 29.99, 2.13),
@@ -336,12 +391,27 @@ fn known_gaps_of_the_simultaneous_scheme() {
         (24.70, 26.30, 2.96),
         (12.67, 29.69, 1.33),
     ];
-    for (circles, formation) in [(CROWDED, ROWS), (LOOP, SQUARE)] {
-        let r = planned_ratio(circles, formation, &format!("{circles:?}"));
-        assert!(
-            r <= 1.02,
-            "{circles:?}: simultaneous {:+.2} %",
-            100.0 * (r - 1.0)
-        );
-    }
+    const THREE: &[(f64, f64, f64)] = &[
+        (13.82, 17.43, 1.48),
+        (22.69, 28.90, 2.68),
+        (17.20, 29.22, 2.18),
+    ];
+    const NINE: &[(f64, f64, f64)] = &[
+        (15.49, 19.30, 2.00),
+        (14.81, 27.18, 1.41),
+        (14.62, 9.01, 0.81),
+        (21.50, 17.44, 1.67),
+        (27.30, 17.69, 1.69),
+        (12.07, 19.68, 1.05),
+        (17.61, 21.89, 1.91),
+        (11.81, 24.13, 1.51),
+        (26.76, 21.23, 1.39),
+    ];
+    let gaps: Vec<String> = [(LOOP, SQUARE), (THREE, SQUARE), (NINE, ROWS)]
+        .into_iter()
+        .map(|(circles, formation)| planned_ratio(circles, formation, &format!("{circles:?}")))
+        .filter(|&r| r > 1.02)
+        .map(|r| format!("{:+.2} %", 100.0 * (r - 1.0)))
+        .collect();
+    assert!(gaps.is_empty(), "simultaneous past 2 %: {gaps:?}");
 }

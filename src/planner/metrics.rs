@@ -63,6 +63,9 @@ pub struct OptimizerReport {
     /// Rounds of the simultaneous scheme until it converged (ordered: the most QP solves
     /// of one UAV).
     pub rounds: u32,
+    /// UAVs the simultaneous scheme's joint stage moved after its rounds settled.
+    #[serde(default)]
+    pub joined: u32,
 }
 
 /// The formation error of one pair at every sample (figures 8 and 10).

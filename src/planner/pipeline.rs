@@ -409,6 +409,7 @@ fn attach(plan: &mut Plan, scenario: &Scenario, stage: StageOutput) {
     metrics.optimizer = Some(OptimizerReport {
         scheme: stage.optimized.scheme,
         rounds: stage.optimized.rounds,
+        joined: stage.optimized.joined,
     });
     if stage.points_used != stage.points_searched {
         metrics.horizon_repaired_from = Some(stage.points_searched.saturating_sub(1));

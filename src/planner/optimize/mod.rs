@@ -20,7 +20,8 @@
 //!   once, on all cores, against the others' trajectories of the previous round. Each close
 //!   pair is split by a line, and each UAV keeps R_safe/2 on its own side (as buffered
 //!   Voronoi cells do), so the two new trajectories are separated by construction, whatever
-//!   the other one does. Rounds repeat, damped, until nothing moves.
+//!   the other one does. Rounds repeat until the plan stops improving; then the UAVs
+//!   pressing on their dividing lines are solved together, a few at a time ([`joint`]).
 //! - **ordered** (the paper's fig. 5): UAV 1, then 2, …, n, each against the already
 //!   optimized trajectories of the UAVs before it, which ignore it.
 //!
@@ -31,11 +32,13 @@
 
 mod diagnose;
 mod flown;
+mod joint;
 mod ordered;
 mod qp;
 mod separation;
 mod simultaneous;
 mod split;
+mod watch;
 
 use serde::{Deserialize, Serialize};
 
@@ -136,6 +139,15 @@ pub struct OptimizeSettings {
     /// their distance, such as another plan refined. Started so from the ordered scheme's
     /// plan, the rounds keep it within 1 % (`tests/optimize_schemes.rs`).
     pub keep_sides: bool,
+    /// Once the simultaneous rounds settle, the UAVs whose split half-planes press against
+    /// each other are solved together in clusters of at most this many, each pressed pair
+    /// with one row n·(q_i − q_j) ≥ R_safe instead of a dividing line each keeps half from
+    /// (the joint stage, [`joint`]); below 2, never. The rounds leave a pressed line where
+    /// they first pressed it, and one of the pair may gain much by moving it. Larger
+    /// clusters place more lines at once and cost more per solve: 6 (the scheme
+    /// comparison's six-UAV maps whole) left 3 of its 470 maps more than 2 % above the
+    /// ordered plan where the rounds alone left 6, and clusters of 2 left 5.
+    pub joint_cluster: usize,
 }
 
 /// The first round of the simultaneous scheme that is damped.
@@ -151,6 +163,7 @@ impl Default for OptimizeSettings {
             damping: 1.0,
             threads: 0,
             keep_sides: false,
+            joint_cluster: 6,
         }
     }
 }
@@ -194,6 +207,9 @@ pub struct Optimized {
     /// Rounds until the simultaneous scheme converged (for the ordered scheme: the largest
     /// number of QP solves of one UAV).
     pub rounds: u32,
+    /// The UAVs whose trajectories the simultaneous scheme's joint stage moved after its
+    /// rounds settled ([`OptimizeSettings::joint_cluster`]); 0 for the ordered scheme.
+    pub joined: u32,
     /// The flight margin the trajectories were planned with: the problem's, or the larger
     /// one the simultaneous rounds raised it to ([`FormationProblem::flight_margin`]).
     pub flight_margin: f64,
@@ -226,6 +242,7 @@ pub fn optimize(
                 drones,
                 scheme: Scheme::Ordered,
                 rounds,
+                joined: 0,
                 flight_margin: problem.flight_margin,
             })
         }

@@ -346,7 +346,7 @@ fn submatrix(
 /// pattern depends only on the problem's structure, which lets clarabel update in place).
 /// The triplets are bucketed by column in one pass and each column's few entries sorted by
 /// row: a whole sort of the 20 000 triplets of a swarm50 UAV was most of building its QP.
-fn csc(nrows: usize, ncols: usize, t: Vec<(usize, usize, f64)>) -> CscMatrix<f64> {
+pub(super) fn csc(nrows: usize, ncols: usize, t: Vec<(usize, usize, f64)>) -> CscMatrix<f64> {
     let mut start = vec![0usize; ncols + 1];
     for &(_, c, _) in &t {
         start[c + 1] += 1;

@@ -5,13 +5,17 @@
 //! ([`split_planes`](super::split::split_planes)). A round's QPs are independent, so
 //! they run on scoped worker threads, one per core. Each QP is first solved without the
 //! bound rows that have room to spare at the UAV's previous trajectory (and the far pairs'
-//! rows), then checked against all of them ([`WATCH_ACCEL`]). A UAV whose inputs did not
+//! rows), then checked against all of them ([`super::watch`]). A UAV whose inputs did not
 //! move keeps its trajectory when that satisfies its new QP ([`Round::idle`]).
 //!
 //! From round [`MARGIN_CHECKED_FROM`] on, when the problem names its obstacles, each round
 //! checks what the flown curves keep ([`uncovered_deviation`]) and, where a curve would
 //! stray past the flight margin into an obstacle or another UAV's curve, plans the next
 //! round with the margin raised; the rounds converge only with a margin that covers them.
+//!
+//! Once they converge, the UAVs pressing on their dividing lines are solved together in
+//! small clusters ([`joint`]); a cluster's trajectories are kept only where the plan with
+//! them stays separated and covered ([`join_pressed`]).
 
 use std::borrow::Cow;
 use std::collections::HashMap;
@@ -20,9 +24,11 @@ use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus};
 
 use super::diagnose::{OptimizeError, Violation, explain_infeasible};
 use super::flown::uncovered_deviation;
-use super::qp::{FixedQp, Layout, Qp, RowKind, UavData, solver_settings, status_name};
+use super::joint::{self, Settled};
+use super::qp::{FixedQp, Layout, Qp, UavData, solver_settings, status_name};
 use super::separation::HalfPlane;
-use super::split::{split_planes, worst_pair};
+use super::split::{split_planes, worst_pair, worst_pair_where};
+use super::watch::{WATCH_SOLVES, watched_rows, widen};
 use super::{
     DAMPED_FROM, DroneSolution, FormationProblem, OptimizeSettings, Optimized, Scheme, ScpStatus,
     finish, formation_targets, sample_boxes,
@@ -86,12 +92,14 @@ pub(super) fn solve(
         );
         let references = at.references();
         let idle = at.idle(&planes, settings.tolerance);
+        // The round's inputs outlive its solutions: the joint stage solves the same QPs.
+        let previous = at.positions.clone();
         let round_data = Round {
             idle: &idle,
             problem: &problem,
             boxes: &boxes,
             fixed: &fixed,
-            positions: &at.positions,
+            positions: &previous,
             planes: &planes,
             references: &references,
         };
@@ -140,15 +148,17 @@ pub(super) fn solve(
             if !feasible {
                 return Err(too_close(&problem, worst.unwrap_or((0, 0, 0, 0.0))));
             }
-            let status = if converged {
-                ScpStatus::Converged
+            let (status, joined) = if converged {
+                let joined = join_pressed(&round_data, &mut at, settings.joint_cluster, threads);
+                (ScpStatus::Converged, joined)
             } else {
-                ScpStatus::IterationCap
+                (ScpStatus::IterationCap, 0)
             };
             return Ok(Optimized {
                 drones: at.finish(&problem, status),
                 scheme: Scheme::Simultaneous,
                 rounds: round,
+                joined,
                 flight_margin: problem.flight_margin,
             });
         }
@@ -254,6 +264,72 @@ impl Iterates {
     }
 }
 
+/// The joint stage ([`joint`]) on the round that settled the rounds, in clusters of at most
+/// `cap` UAVs (none below 2). Its trajectories are kept only if every pair stays R_safe
+/// apart and, where the problem names its obstacles, the flown curves stay within the
+/// margin, as the round's had to; returns the number of UAVs it moved.
+fn join_pressed(round: &Round, at: &mut Iterates, cap: usize, threads: usize) -> u32 {
+    let Some(states) = at.states.iter().cloned().collect::<Option<Vec<_>>>() else {
+        return 0;
+    };
+    let problem = round.problem;
+    let qp = |i: usize| round.qp(i);
+    let settled = Settled {
+        qp: &qp,
+        planes: round.planes,
+        states: &states,
+        positions: &at.positions,
+        a_max: problem.a_max,
+    };
+    let clusters = if cap >= 2 {
+        joint::clusters(&settled, cap)
+    } else {
+        Vec::new()
+    };
+    if clusters.is_empty() {
+        return 0;
+    }
+    // A cluster moves its UAVs more than a round does (metres on swarm16), past UAVs they
+    // had no half-plane against: each is kept only if the plan with it is still separated
+    // and covered, the most improving first.
+    let mut positions = at.positions.clone();
+    let mut joined = 0;
+    let mut gain = 0.0;
+    let started = std::time::Instant::now();
+    for cluster in joint::solve(&settled, &clusters, threads) {
+        let mut trial = positions.clone();
+        let mut member = vec![false; trial.len()];
+        for (i, x) in &cluster.states {
+            trial[*i] = at.layouts[*i].positions(x);
+            member[*i] = true;
+        }
+        // Only pairs with a member moved.
+        let separated = worst_pair_where(&trial, |i, j| member[i] || member[j])
+            .is_none_or(|w| w.3 >= problem.r_safe);
+        let covered = problem.obstacles.as_ref().is_none_or(|obstacles| {
+            uncovered_deviation(problem, obstacles, &trial) <= problem.flight_margin
+        });
+        if !(separated && covered) {
+            continue;
+        }
+        positions = trial;
+        gain += cluster.gain;
+        for (i, x) in cluster.states {
+            at.change[i] = positions[i]
+                .iter()
+                .zip(&at.positions[i])
+                .map(|(a, b)| (a - b).norm())
+                .fold(0.0, f64::max);
+            at.states[i] = Some(x);
+            joined += 1;
+        }
+    }
+    let ms = started.elapsed().as_secs_f64() * 1e3;
+    tracing::debug!(clusters = clusters.len(), joined, gain, ms, "joint stage");
+    at.positions = positions;
+    joined
+}
+
 /// `x` a `step` of the way from the previous state (all of it without one).
 fn damped(previous: Option<&[f64]>, x: Vec<f64>, step: f64) -> Vec<f64> {
     match previous {
@@ -309,113 +385,12 @@ fn run_round(
     })
 }
 
-/// The first solve of a round leaves out the bound rows with room to spare at the UAV's
-/// previous trajectory: acceleration rows with more than [`WATCH_ACCEL`] · a_max, corridor
-/// rows with more than [`WATCH_DISTANCE`]. Most samples cruise far from both, and every row
-/// left out shrinks the KKT system clarabel factors each iteration (on swarm16 about 85 % of
-/// the rows). The solution is then checked against every row; where it violates one, the
-/// rows of that kind within [`WATCH_WINDOW`] samples of it are added (an acceleration pushed
-/// back at one sample moves to its neighbours; all of them past [`WATCH_MANY`]), with every
-/// row it comes within the same room of, and the QP is solved again: what is returned
-/// satisfies all the rows.
-const WATCH_ACCEL: f64 = 0.5;
-/// See [`WATCH_ACCEL`], m.
-const WATCH_DISTANCE: f64 = 1.0;
-/// See [`WATCH_ACCEL`], samples.
-const WATCH_WINDOW: usize = 3;
-/// The window for the far pairs' separation rows ([`RowKind::FarSeparation`]), samples:
-/// they are left out of the first solve however little room they have, unless the
-/// previous positions already violate them (only some of the many a wide split makes ever
-/// bind), and where a solution crosses one, every such row within this many samples is
-/// added (the pair passes through each other over several; with the bound rows' window,
-/// swarm16's round 1 took 39 solves instead of 34, measured with the searched paths'
-/// sides).
-const FAR_WINDOW: usize = 10;
-/// A solve that violates more acceleration rows left out than this strays from the
-/// reference everywhere (round 1 on swarm16, from the searched paths: 1004 rows in 23
-/// solves), so the next one keeps them all rather than a window around each: round 1's
-/// QPs 39 → 32.
-const WATCH_MANY: usize = 30;
-/// After this many solves with rows left out, the QP is solved with all of them.
-const WATCH_SOLVES: u32 = 6;
-
-/// Whether a row that may be left out has little room: true for the rows always kept.
-fn tight(kind: &RowKind, room: f64, a_max: f64) -> bool {
-    match kind {
-        RowKind::Accel { .. } => room < WATCH_ACCEL * a_max,
-        RowKind::Corridor { .. } => room < WATCH_DISTANCE,
-        RowKind::FarSeparation { .. } => room < 0.0,
-        RowKind::Separation { .. } | RowKind::Slack => true,
-    }
-}
-
-/// The rows to solve with at `x`: the tight ones ([`tight`]).
-fn watched_rows(qp: &Qp, x: &[f64], a_max: f64) -> Vec<bool> {
-    qp.slacks(x)
-        .iter()
-        .zip(&qp.kinds)
-        .map(|(&room, kind)| tight(kind, room, a_max))
-        .collect()
-}
-
-/// Adds to `keep` what a solution `x` of the kept rows asks for; false if it violates no
-/// row left out (and so satisfies the whole QP).
-fn widen(qp: &Qp, x: &[f64], a_max: f64, keep: &mut [bool]) -> bool {
-    let room = qp.slacks(x);
-    let mut hit: Vec<(usize, usize)> = Vec::new();
-    for ((&r, &kept), kind) in room.iter().zip(keep.iter()).zip(&qp.kinds) {
-        if !kept
-            && r < 0.0
-            && let Some(h) = watched(kind)
-        {
-            hit.push(h);
-        }
-    }
-    if hit.is_empty() {
-        return false;
-    }
-    let all_accel = hit.iter().filter(|h| h.0 == ACCEL).count() > WATCH_MANY;
-    // Which samples lie within the window of a violated row, per class: one pass over the
-    // hits instead of one per row.
-    let samples = qp.layout.samples();
-    let mut near_hit = [
-        vec![false; samples],
-        vec![false; samples],
-        vec![false; samples],
-    ];
-    for &(class, k) in &hit {
-        let marks = &mut near_hit[class];
-        let w = WINDOWS[class];
-        let to = (k + w + 1).min(marks.len());
-        if let Some(window) = marks.get_mut(k.saturating_sub(w)..to) {
-            window.fill(true);
-        }
-    }
-    for ((kept, kind), &r) in keep.iter_mut().zip(&qp.kinds).zip(&room) {
-        let class = watched(kind);
-        if all_accel && class.is_some_and(|c| c.0 == ACCEL) {
-            *kept = true;
-            continue;
-        }
-        let near = class.is_some_and(|(c, k)| near_hit[c].get(k).copied().unwrap_or(false));
-        *kept |= near || tight(kind, r, a_max);
-    }
-    true
-}
-
-/// The classes of rows that may be left out, for [`watched`], and each one's window.
-const CORRIDOR: usize = 0;
-const ACCEL: usize = 1;
-const FAR: usize = 2;
-const WINDOWS: [usize; 3] = [WATCH_WINDOW, WATCH_WINDOW, FAR_WINDOW];
-
-/// A row that may be left out: its class and sample.
-fn watched(kind: &RowKind) -> Option<(usize, usize)> {
-    match *kind {
-        RowKind::Corridor { k } => Some((CORRIDOR, k)),
-        RowKind::Accel { k, .. } => Some((ACCEL, k)),
-        RowKind::FarSeparation { k, .. } => Some((FAR, k)),
-        RowKind::Separation { .. } | RowKind::Slack => None,
+impl Round<'_> {
+    /// UAV i's whole QP of the round: its half-planes, and the formation term against UAV
+    /// i − 1's previous-round positions.
+    fn qp(&self, i: usize) -> Qp {
+        let data = uav_data(self.problem, &self.boxes[i], self.positions, i);
+        self.fixed[i].with_round(&data, &self.planes[i])
     }
 }
 

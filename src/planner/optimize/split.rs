@@ -352,10 +352,18 @@ pub(super) fn split_planes(
 /// The closest pair over every interval: (i, j, interval k, continuous distance); the
 /// first such in (i, j, k) order.
 pub(super) fn worst_pair(positions: &[Vec<Vec2>]) -> Option<(usize, usize, usize, f64)> {
+    worst_pair_where(positions, |_, _| true)
+}
+
+/// [`worst_pair`] over the pairs (i, j), i < j, that `pick` accepts.
+pub(super) fn worst_pair_where(
+    positions: &[Vec<Vec2>],
+    pick: impl Fn(usize, usize) -> bool,
+) -> Option<(usize, usize, usize, f64)> {
     let blocks = Blocks::of(positions);
     let mut worst: Option<(usize, usize, usize, f64)> = None;
     for i in 0..positions.len() {
-        for j in i + 1..positions.len() {
+        for j in (i + 1..positions.len()).filter(|&j| pick(i, j)) {
             let intervals = positions[i].len().saturating_sub(1);
             for b in 0..blocks.count() {
                 // No interval of a block farther apart can be closer than the worst so far.
