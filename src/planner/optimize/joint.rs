@@ -7,7 +7,7 @@
 //! two is the line again), so the rounds leave the line about where they first pressed it,
 //! though one of the pair would gain much by pushing it. Solved together, the pair puts the
 //! line where their summed objective is least (on a six-UAV map of the scheme comparison,
-//! 5.8 % above the priority-ordered plan before, 0.9 % below it after). A cluster keeps its
+//! 5.8 % above the priority-ordered plan before, 0.8 % below it after). A cluster keeps its
 //! half-planes against every UAV outside it, so the clusters solve in parallel and stay
 //! separated by construction, as a round's QPs do.
 

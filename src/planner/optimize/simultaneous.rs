@@ -241,11 +241,7 @@ impl Iterates {
             x.truncate(self.layouts[i].columns());
             let x = damped(self.states[i].as_deref(), x, step);
             let pos = self.layouts[i].positions(&x);
-            self.change[i] = pos
-                .iter()
-                .zip(&self.positions[i])
-                .map(|(a, b)| (a - b).norm())
-                .fold(0.0, f64::max);
+            self.change[i] = largest_move(&pos, &self.positions[i]);
             self.positions[i] = pos;
             self.states[i] = Some(x);
         }
@@ -315,11 +311,7 @@ fn join_pressed(round: &Round, at: &mut Iterates, cap: usize, threads: usize) ->
         positions = trial;
         gain += cluster.gain;
         for (i, x) in cluster.states {
-            at.change[i] = positions[i]
-                .iter()
-                .zip(&at.positions[i])
-                .map(|(a, b)| (a - b).norm())
-                .fold(0.0, f64::max);
+            at.change[i] = largest_move(&positions[i], &at.positions[i]);
             at.states[i] = Some(x);
             joined += 1;
         }
@@ -328,6 +320,14 @@ fn join_pressed(round: &Round, at: &mut Iterates, cap: usize, threads: usize) ->
     tracing::debug!(clusters = clusters.len(), joined, gain, ms, "joint stage");
     at.positions = positions;
     joined
+}
+
+/// How far a UAV's samples moved at most between two trajectories, m.
+fn largest_move(now: &[Vec2], before: &[Vec2]) -> f64 {
+    now.iter()
+        .zip(before)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max)
 }
 
 /// `x` a `step` of the way from the previous state (all of it without one).
@@ -447,9 +447,8 @@ fn uav_data<'a>(
 fn solve_uav(round: &Round, i: usize) -> Solved {
     let problem = round.problem;
     let id = problem.drones[i].id;
-    let data = uav_data(problem, &round.boxes[i], round.positions, i);
     let planes = &round.planes[i];
-    let full = round.fixed[i].with_round(&data, planes);
+    let full = round.qp(i);
     let reference = &round.references[i];
     if round.idle[i] && full.slacks(reference).iter().all(|&r| r >= 0.0) {
         return Ok(UavSolution {
@@ -484,6 +483,7 @@ fn solve_uav(round: &Round, i: usize) -> Solved {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {}
             // Fewer rows than the whole QP: it is infeasible too, and phase one sees all.
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                let data = uav_data(problem, &round.boxes[i], round.positions, i);
                 return Err(explain_infeasible(&data, planes, id));
             }
             other => {
