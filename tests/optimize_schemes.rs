@@ -1,21 +1,23 @@
 //! The simultaneous scheme against the paper's priority order on random maps. Issue 14 asks
 //! that wherever the ordered scheme finds trajectories the simultaneous one does too, with an
 //! objective (13a) never more than 2 % worse. The first holds on every map measured; the
-//! second on most: over 470 maps of the two families below that both schemes plan (200 of
-//! each sampler, 200 of proptest's six-in-rows maps), 423 are within 0.1 %, 18 more than 2 %
-//! better (up to 42.0 %), 3 more than 2 % worse (up to 16.3 %,
+//! second on most: over 800 maps of the two families below (200 of each sampler, 200 of
+//! each of proptest's), 657 that both schemes plan, 593 are within 0.1 %, 18 more than 2 %
+//! better (up to 42.0 %), 2 more than 2 % worse (2.5 and 2.6 %,
 //! [`known_gaps_of_the_simultaneous_scheme`]). Both schemes stop at fixed points of their
-//! iterations, and the simultaneous rounds have more of them: where both UAVs of a pair
-//! press on their dividing line, any place of the line is one. The joint stage solves such
-//! UAVs together and moves the line ([`the_joint_stage_moves_a_pressed_line`]; without it 6
-//! of the 470 were past 2 %, up to 29.3 %). Started from the ordered plan, the rounds keep it
-//! ([`the_rounds_keep_the_ordered_plan`]).
+//! iterations, and the simultaneous rounds have more of them: a pair's side sticks from
+//! round 1 on, so the rounds start from where each UAV would fly alone (the free round,
+//! [`the_free_round_finds_where_the_uavs_meet`]; without it 4 were past 2 %, up to
+//! 16.3 %); and where both UAVs of a pair press on their dividing line, any place of the
+//! line is one, so the joint stage solves such UAVs together and moves the line
+//! ([`the_joint_stage_moves_a_pressed_line`]; without it 7 were past 2 %, up to 6.1 %).
+//! Started from the ordered plan, the rounds keep it ([`the_rounds_keep_the_ordered_plan`]).
 //!
 //! Of the 57 maps of this seed that both schemes plan, the simultaneous one is at most
-//! 0.15 % worse and up to 2.83 % better. The map where it is best was 5.73 % worse before
-//! round 1 held the formation's neighbours apart (`split_planes`' wide split): there the
-//! formation compresses through the trees, and round 1's QPs, seeing no other UAV near the
-//! searched paths, planned pairs within 1 cm of each other.
+//! 0.21 % worse and up to 0.42 % better. Round 1 holds the formation's neighbours apart
+//! (`split_planes`' wide split): without it, where the formation compresses through the
+//! trees, round 1's QPs, seeing no other UAV near where they start, planned pairs within
+//! 1 cm of each other (a map of these 5.73 % worse).
 
 use formation_gs::planner;
 use formation_gs::planner::geometry::Vec2;
@@ -216,10 +218,10 @@ proptest! {
 
 /// Six UAVs in two rows through 6–11 trees of 0.8–2.2 m, where the rows must thin out and
 /// regroup. Of this sampler's 64 maps both schemes plan 42; the simultaneous scheme plans
-/// every one, none past 2 % of the ordered objective (the worst 0.01 % above it, the best
-/// 25.7 % below; 0.23 % and 25.5 % without the joint stage). Over 200 maps of this sampler
-/// and 200 of proptest's (seed 14) for the same family, 1 of 292 is past 2 % (+3.95 %; 4
-/// without the joint stage, up to +5.84 %). Before round 1 took the formation's
+/// every one, none past 2 % of the ordered objective (the worst 0.18 % above it, the best
+/// 25.5 % below). Over 200 maps of this sampler and 200 of proptest's (seed 14) for the
+/// same family, none of the 292 is past 2 % (the worst +1.46 %; 1 without the free round,
+/// +3.95 %). Before round 1 took the formation's
 /// sides 20 were (up to +107 %), the searched paths' squeezed or swapped sides sticking
 /// through the rounds; before the rounds compared only feasible rounds, 5 (a map of these 64
 /// at +9.92 %, [`a_tight_horizon_runs_past_a_chance_match`]). The bounds below are what was
@@ -254,10 +256,10 @@ fn six_in_rows_through_denser_trees() {
 
 /// Started from the ordered scheme's plan, keeping its sides, the simultaneous rounds keep
 /// it: the split of the separation costs nothing where the two schemes meet, and where the
-/// simultaneous scheme from the searched paths ends worse (the maps of
-/// [`known_gaps_of_the_simultaneous_scheme`]), its rounds stopped at another of their fixed
-/// points: a pair crossing at another place, or a dividing line that both UAVs press on,
-/// left where the rounds put it. Over 200 maps of each family's sampler and 200
+/// simultaneous scheme ends worse (the maps of [`known_gaps_of_the_simultaneous_scheme`],
+/// [`LOOP`] without the free round), its rounds stopped at another of their fixed points: a
+/// pair crossing at another place, or a dividing line that both UAVs press on, left where
+/// the rounds put it. Over 200 maps of each family's sampler and 200
 /// of proptest's six-in-rows maps (470 that both schemes plan), the worst ended 0.95 %
 /// above the ordered plan, and one 24.5 % below it.
 #[test]
@@ -316,9 +318,9 @@ fn planned_ratio(circles: &[(f64, f64, f64)], formation: Formation, what: &str) 
 }
 
 /// Six in rows where two UAVs squeeze between trees pressing on their dividing line: the
-/// rounds alone stop 5.8 % above the ordered plan (UAV 2's term 75.7 k against 69.9 k),
-/// since any place of a line both press is a fixed point of theirs; the joint stage solves
-/// the pressed UAVs together and ends 0.8 % below it.
+/// rounds alone stop 4.7 % above the ordered plan (5.8 % without the free round; UAV 2's
+/// term then 75.7 k against 69.9 k), since any place of a line both press is a fixed point
+/// of theirs; the joint stage solves the pressed UAVs together and ends 0.6 % below it.
 #[test]
 fn the_joint_stage_moves_a_pressed_line() {
     const SQUEEZE: &[(f64, f64, f64)] = &[
@@ -343,7 +345,7 @@ fn the_joint_stage_moves_a_pressed_line() {
     let rounds_only = ratio(0);
     let joined = ratio(OptimizeSettings::default().joint_cluster);
     assert!(
-        rounds_only > 1.05,
+        rounds_only > 1.04,
         "the rounds alone: {:+.2} % (the map no longer shows a pressed line)",
         100.0 * (rounds_only - 1.0)
     );
@@ -373,41 +375,94 @@ fn a_tight_horizon_runs_past_a_chance_match() {
     assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0));
 }
 
-/// The three maps where the simultaneous scheme misses issue 14's 2 % today (see
-/// [`six_in_rows_through_denser_trees`]), each at a fixed point of the rounds and the joint
-/// stage: a square of four looping to its goal through four trees (a map of proptest's 200
-/// for [`simultaneous_is_feasible_where_ordered_is`], past the 64 it runs), 16.3 % worse
-/// (29.3 % without the joint stage): UAVs 0 and 3 cross each other's paths at another place
-/// of the loop than in the ordered plan; a square through three trees, 2.4 % (7.4 %); and
-/// six in rows through nine, 3.9 % (5.4 %). Started from the ordered plans, the rounds keep
-/// them ([`the_rounds_keep_the_ordered_plan`]). [`CROWDED`] was one, 4.5 % worse; the
-/// joint stage ends it 0.7 % worse. Run with `--ignored`.
+/// A square of four looping to its goal through four trees, where UAVs 0 and 3 cross each
+/// other's paths (a map of proptest's 200 for [`simultaneous_is_feasible_where_ordered_is`],
+/// past the 64 it runs).
+const LOOP: &[(f64, f64, f64)] = &[
+    (21.34, 29.99, 2.13),
+    (23.19, 24.32, 2.65),
+    (24.70, 26.30, 2.96),
+    (12.67, 29.69, 1.33),
+];
+
+/// Six in rows through nine trees (a map of [`six_in_rows_through_denser_trees`]' sampler,
+/// past the 64 it runs).
+const NINE: &[(f64, f64, f64)] = &[
+    (15.49, 19.30, 2.00),
+    (14.81, 27.18, 1.41),
+    (14.62, 9.01, 0.81),
+    (21.50, 17.44, 1.67),
+    (27.30, 17.69, 1.69),
+    (12.07, 19.68, 1.05),
+    (17.61, 21.89, 1.91),
+    (11.81, 24.13, 1.51),
+    (26.76, 21.23, 1.39),
+];
+
+/// Round 1 gives a pair rows only where the trajectories it starts from come close, and a
+/// pair's side sticks from then on. Started from the searched paths, round 1 of [`LOOP`]
+/// left UAVs 2 and 3 0.27 m apart where it had no row between them, the first rounds moved
+/// UAVs 3.1, 3.2 and 2.2 m, and the rounds settled in 7 with UAVs 0 and 3 crossing at
+/// another place of the loop than in the ordered plan: 16.3 % worse; [`NINE`] 3.9 % worse.
+/// Started from the free round (each UAV solved alone), round 1 moves them 0.68 m and keeps
+/// every pair 0.48 m apart, and the rounds end 0.1 % better in 4 (the free round one of
+/// them); [`NINE`] 1.5 % worse.
 #[test]
-#[ignore = "issue 14: three maps where the simultaneous scheme is more than 2 % worse"]
+fn the_free_round_finds_where_the_uavs_meet() {
+    for (circles, formation, what) in [(LOOP, SQUARE, "the loop"), (NINE, ROWS, "six through nine")]
+    {
+        let ratio = |free_round| {
+            let settings = OptimizeSettings {
+                free_round,
+                ..OptimizeSettings::default()
+            };
+            match compare_with(circles, formation, Start::Searched, settings) {
+                Outcome::Ratio(r) => r,
+                Outcome::Skipped => panic!("the ordered scheme no longer plans {what}"),
+                Outcome::Infeasible(e) => panic!("{what}, the simultaneous scheme: {e}"),
+            }
+        };
+        let searched = ratio(false);
+        let free = ratio(true);
+        assert!(
+            searched > 1.03,
+            "{what} from the searched paths: {:+.2} % (no longer crossing elsewhere)",
+            100.0 * (searched - 1.0)
+        );
+        assert!(
+            free <= 1.02,
+            "{what} from the free round: {:+.2} %",
+            100.0 * (free - 1.0)
+        );
+    }
+}
+
+/// The two maps where the simultaneous scheme misses issue 14's 2 % today, each at a fixed
+/// point of the rounds and the joint stage: a square through three trees, 2.6 % worse
+/// (2.4 % without the free round, 7.4 % without the joint stage too; the rounds settle
+/// 3.3 % above the ordered plan, and run to 1e-5 of their objective they stay there), and a
+/// square through six, 2.5 % worse (0.2 % without the free round), maps of proptest's 200
+/// for [`simultaneous_is_feasible_where_ordered_is`] and of its sampler's 200, past the 64
+/// each runs. Started from the ordered plans, the rounds keep them
+/// ([`the_rounds_keep_the_ordered_plan`]). [`CROWDED`] was one, 4.5 % worse; the joint
+/// stage ends it 0.7 % worse. Run with `--ignored`.
+#[test]
+#[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
 fn known_gaps_of_the_simultaneous_scheme() {
-    const LOOP: &[(f64, f64, f64)] = &[
-        (21.34, 29.99, 2.13),
-        (23.19, 24.32, 2.65),
-        (24.70, 26.30, 2.96),
-        (12.67, 29.69, 1.33),
-    ];
     const THREE: &[(f64, f64, f64)] = &[
         (13.82, 17.43, 1.48),
         (22.69, 28.90, 2.68),
         (17.20, 29.22, 2.18),
     ];
-    const NINE: &[(f64, f64, f64)] = &[
-        (15.49, 19.30, 2.00),
-        (14.81, 27.18, 1.41),
-        (14.62, 9.01, 0.81),
-        (21.50, 17.44, 1.67),
-        (27.30, 17.69, 1.69),
-        (12.07, 19.68, 1.05),
-        (17.61, 21.89, 1.91),
-        (11.81, 24.13, 1.51),
-        (26.76, 21.23, 1.39),
+    const SIX: &[(f64, f64, f64)] = &[
+        (21.40, 14.21, 1.67),
+        (26.22, 14.35, 2.02),
+        (26.20, 28.29, 2.56),
+        (19.04, 28.76, 1.31),
+        (25.32, 13.28, 1.46),
+        (21.99, 22.31, 1.95),
     ];
-    let gaps: Vec<String> = [(LOOP, SQUARE), (THREE, SQUARE), (NINE, ROWS)]
+    let gaps: Vec<String> = [(THREE, SQUARE), (SIX, SQUARE)]
         .into_iter()
         .map(|(circles, formation)| planned_ratio(circles, formation, &format!("{circles:?}")))
         .filter(|&r| r > 1.02)

@@ -139,6 +139,18 @@ pub struct OptimizeSettings {
     /// their distance, such as another plan refined. Started so from the ordered scheme's
     /// plan, the rounds keep it within 1 % (`tests/optimize_schemes.rs`).
     pub keep_sides: bool,
+    /// Before its round 1 the simultaneous scheme runs a free round: every UAV solves its
+    /// QP without separation rows, as if it flew alone, and round 1 starts from those
+    /// trajectories instead of the searched paths (not with [`Self::keep_sides`]). Round 1
+    /// gives a pair rows only where the trajectories it starts from come close, and a
+    /// pair's side sticks from then on; the searched paths are not where the UAVs go, and
+    /// from them round 1 left pairs closer than R_safe where it had no row between them
+    /// and the first rounds moved UAVs metres at a time. Over the scheme comparison's 800
+    /// random maps (657 that both schemes plan) the free round leaves 2 more than 2 %
+    /// above the ordered plan, at most 2.6 %, where 4 were, up to 16.3 %
+    /// (`tests/optimize_schemes.rs`, `the_free_round_finds_where_the_uavs_meet`), and
+    /// the rounds settle sooner.
+    pub free_round: bool,
     /// Once the simultaneous rounds settle, the UAVs whose split half-planes press against
     /// each other are solved together in clusters of at most this many, each pressed pair
     /// with one row n·(q_i − q_j) ≥ R_safe instead of a dividing line each keeps half from
@@ -146,7 +158,8 @@ pub struct OptimizeSettings {
     /// they first pressed it, and one of the pair may gain much by moving it. Larger
     /// clusters place more lines at once and cost more per solve: 6 (the scheme
     /// comparison's six-UAV maps whole) left 3 of its 470 maps more than 2 % above the
-    /// ordered plan where the rounds alone left 6, and clusters of 2 left 5.
+    /// ordered plan where the rounds alone left 6, and clusters of 2 left 5 (measured before
+    /// the free round; with it, 2 of 657 where the rounds alone leave 7).
     pub joint_cluster: usize,
 }
 
@@ -163,6 +176,7 @@ impl Default for OptimizeSettings {
             damping: 1.0,
             threads: 0,
             keep_sides: false,
+            free_round: true,
             joint_cluster: 6,
         }
     }
@@ -204,7 +218,8 @@ pub struct DroneSolution {
 pub struct Optimized {
     pub drones: Vec<DroneSolution>,
     pub scheme: Scheme,
-    /// Rounds until the simultaneous scheme converged (for the ordered scheme: the largest
+    /// Rounds until the simultaneous scheme converged, its free round
+    /// ([`OptimizeSettings::free_round`]) one of them (for the ordered scheme: the largest
     /// number of QP solves of one UAV).
     pub rounds: u32,
     /// The UAVs whose trajectories the simultaneous scheme's joint stage moved after its

@@ -1,12 +1,13 @@
 //! The simultaneous scheme: rounds in which every UAV solves its QP at once, against the
-//! other UAVs' trajectories of the round before (the first round against the searched
-//! paths), with each close pair's separation split between the two; the first round
-//! splits along the formation's sides and holds the formation's neighbours apart too
-//! ([`split_planes`](super::split::split_planes)). A round's QPs are independent, so
-//! they run on scoped worker threads, one per core. Each QP is first solved without the
-//! bound rows that have room to spare at the UAV's previous trajectory (and the far pairs'
-//! rows), then checked against all of them ([`super::watch`]). A UAV whose inputs did not
-//! move keeps its trajectory when that satisfies its new QP ([`Round::idle`]).
+//! other UAVs' trajectories of the round before, with each close pair's separation split
+//! between the two. A free round first solves every UAV without separation rows, from the
+//! searched paths ([`free_round`]), so that round 1 splits the pairs where the UAVs would
+//! meet; round 1 splits them along the formation's sides and holds the formation's
+//! neighbours apart too ([`split_planes`](super::split::split_planes)). A round's QPs are
+//! independent, so they run on scoped worker threads, one per core. Each QP is first solved
+//! without the bound rows that have room to spare at the UAV's previous trajectory (and the
+//! far pairs' rows), then checked against all of them ([`super::watch`]). A UAV whose inputs
+//! did not move keeps its trajectory when that satisfies its new QP ([`Round::idle`]).
 //!
 //! From round [`MARGIN_CHECKED_FROM`] on, when the problem names its obstacles, each round
 //! checks what the flown curves keep ([`uncovered_deviation`]) and, where a curve would
@@ -75,6 +76,10 @@ pub(super) fn solve(
     let threads = parallel::threads(settings.threads, n_uav);
     let mut at = Iterates::start(&problem);
     let mut fixed = fixed_parts(&problem, &boxes, &at.positions, threads);
+    let free = settings.free_round && !settings.keep_sides;
+    if free {
+        free_round(&problem, &boxes, &fixed, &mut at, threads)?;
+    }
     let mut normals = HashMap::new();
     let mut round = 0u32;
     // The summed objective of the round before, if that round was feasible.
@@ -128,6 +133,8 @@ pub(super) fn solve(
             moved,
             objective,
             worst = worst.map_or(f64::INFINITY, |w| w.3),
+            // The closest pair (UAV indices) and interval, for reading a round's log.
+            closest = ?worst.map(|w| (w.0, w.1, w.2)),
             planes = planes.iter().map(Vec::len).sum::<usize>(),
             margin = problem.flight_margin,
             deviation,
@@ -157,7 +164,7 @@ pub(super) fn solve(
             return Ok(Optimized {
                 drones: at.finish(&problem, status),
                 scheme: Scheme::Simultaneous,
-                rounds: round,
+                rounds: round + u32::from(free),
                 joined,
                 flight_margin: problem.flight_margin,
             });
@@ -172,10 +179,38 @@ pub(super) fn solve(
     }
 }
 
+/// The free round ([`OptimizeSettings::free_round`]): every UAV solves its QP without a
+/// separation row, its formation term against its neighbour's searched path, and takes the
+/// whole step; round 1 starts from these trajectories.
+fn free_round(
+    problem: &FormationProblem,
+    boxes: &[Vec<Option<Rect>>],
+    fixed: &[FixedQp],
+    at: &mut Iterates,
+    threads: usize,
+) -> Result<(), OptimizeError> {
+    let n_uav = problem.drones.len();
+    let planes = vec![Vec::new(); n_uav];
+    let references = at.references();
+    let round = Round {
+        idle: &vec![false; n_uav],
+        problem,
+        boxes,
+        fixed,
+        positions: &at.positions.clone(),
+        planes: &planes,
+        references: &references,
+    };
+    let solved = run_round(&round, &slowest_first(&at.seconds), threads)?;
+    let objective = at.take(solved, 1.0);
+    tracing::debug!(objective, "free round");
+    Ok(())
+}
+
 /// Every UAV's iterate over the rounds, and what its solves cost.
 struct Iterates {
     layouts: Vec<Layout>,
-    /// The positions of the last round (before round 1: the searched paths, which keep
+    /// The positions of the last round (before the first: the searched paths, which keep
     /// the formation's spacing, or R_safe where it is squeezed, wherever the map lets them).
     positions: Vec<Vec<Vec2>>,
     /// The state columns of the last round (none before round 1).
@@ -364,8 +399,8 @@ fn too_close(
 const MARGIN_GROWTH: f64 = 1.25;
 
 /// The first round whose trajectories are checked against the flight margin. Round 1's
-/// linearize around the searched paths and are far from the result (on swarm16 the next
-/// round moves them 4.4 m); a margin raised for them stays raised (it only grows, so the
+/// are still far from the result (on swarm16 the next round moves them 1.9 m, 4.4 m
+/// before the free round); a margin raised for them stays raised (it only grows, so the
 /// rounds cannot chase it up and down), which cost narrow-aisle 4 mm of its worst pair's
 /// error for a curve it no longer flies.
 const MARGIN_CHECKED_FROM: u32 = 2;

@@ -288,17 +288,18 @@ impl PairSplit {
 /// R_safe apart along that n (a single-file corridor), the nearest direction that can be
 /// is taken. c_s is then the midpoint clamped to what both boxes allow.
 ///
-/// Round 1 (`first_round`) starts from the searched paths, which may hold a pair on the
-/// side the search squeezed or swapped it to, and a pair's side sticks from round to round.
+/// Round 1 (`first_round`) starts from trajectories that ignore each other (the free
+/// round's, or the searched paths, which may hold a pair on the side the search squeezed or
+/// swapped it to), and a pair's side sticks from round to round.
 /// So round 1 splits every close pair along the formation's side (the shape's relative
 /// vector, turned with the center; the nearest direction with room where the boxes have
-/// none), and also the pairs farther apart than `threshold` whose searched paths come
+/// none), and also the pairs farther apart than `threshold` whose previous positions come
 /// within one formation spacing more ([`FIRST_ROUND_REACH`]): at every [`WIDE_STRIDE`]th
 /// sample each keeps R_safe/2 on its side of the line through the midpoint of their
-/// previous positions ([`HalfPlane::far`]). Without these the QPs, which all start from the
-/// searched paths, plan formation neighbours through each other wherever the formation
-/// compresses, and the next round splits them from where they collided. These far splits
-/// are not kept for later rounds.
+/// previous positions ([`HalfPlane::far`]). Without these the QPs, which all start from
+/// trajectories that ignore each other, plan formation neighbours through each other
+/// wherever the formation compresses, and the next round splits them from where they
+/// collided. These far splits are not kept for later rounds.
 ///
 /// `previous` holds the directions of the last round and is updated; every interval in it
 /// is split again. The pairs are split on `threads` threads. Returns each UAV's half-planes.
