@@ -325,6 +325,7 @@ fn join_pressed(round: &Round, at: &mut Iterates, cap: usize, threads: usize) ->
     // and covered, the most improving first.
     let mut positions = at.positions.clone();
     let mut joined = 0;
+    let mut kept = 0;
     let mut gain = 0.0;
     let started = std::time::Instant::now();
     for cluster in joint::solve(&settled, &clusters, threads) {
@@ -334,16 +335,11 @@ fn join_pressed(round: &Round, at: &mut Iterates, cap: usize, threads: usize) ->
             trial[*i] = at.layouts[*i].positions(x);
             member[*i] = true;
         }
-        // Only pairs with a member moved.
-        let separated = worst_pair_where(&trial, |i, j| member[i] || member[j])
-            .is_none_or(|w| w.3 >= problem.r_safe);
-        let covered = problem.obstacles.as_ref().is_none_or(|obstacles| {
-            uncovered_deviation(problem, obstacles, &trial) <= problem.flight_margin
-        });
-        if !(separated && covered) {
+        if !keeps_cluster(problem, &trial, &member) {
             continue;
         }
         positions = trial;
+        kept += 1;
         gain += cluster.gain;
         for (i, x) in cluster.states {
             at.change[i] = largest_move(&positions[i], &at.positions[i]);
@@ -352,9 +348,29 @@ fn join_pressed(round: &Round, at: &mut Iterates, cap: usize, threads: usize) ->
         }
     }
     let ms = started.elapsed().as_secs_f64() * 1e3;
-    tracing::debug!(clusters = clusters.len(), joined, gain, ms, "joint stage");
+    tracing::debug!(
+        clusters = clusters.len(),
+        kept,
+        joined,
+        gain,
+        ms,
+        "joint stage"
+    );
     at.positions = positions;
     joined
+}
+
+/// Whether the plan `trial`, in which the UAVs marked `member` fly a joint cluster's
+/// trajectories, may be kept: every pair with a member stays R_safe apart over every
+/// interval (the other pairs did not move), and where the problem names its obstacles the
+/// flight margin covers every flown curve.
+fn keeps_cluster(problem: &FormationProblem, trial: &[Vec<Vec2>], member: &[bool]) -> bool {
+    let separated = worst_pair_where(trial, |i, j| member[i] || member[j])
+        .is_none_or(|w| w.3 >= problem.r_safe);
+    separated
+        && problem.obstacles.as_ref().is_none_or(|obstacles| {
+            uncovered_deviation(problem, obstacles, trial) <= problem.flight_margin
+        })
 }
 
 /// How far a UAV's samples moved at most between two trajectories, m.
@@ -546,8 +562,8 @@ fn solve_uav(round: &Round, i: usize) -> Solved {
 mod tests {
     use super::*;
     use crate::planner::geometry::CenterPose;
-    use crate::planner::optimize::DroneProblem;
-    use crate::scenario::Weights;
+    use crate::planner::optimize::{DroneProblem, Obstacles};
+    use crate::scenario::{Circle, MapSpec, Weights};
 
     /// One UAV flying 6 m along x in a corridor 3 m wide, its formation target 3 m to the
     /// side of it: at the straight searched path every bound row has room, so the first
@@ -584,6 +600,93 @@ mod tests {
             obstacles: None,
         };
         (problem, vec![Some(corridor); n])
+    }
+
+    /// Three UAVs flying 8 m along x side by side, 1 m apart, and a tree 0.2 m across.
+    fn three_abreast(tree_y: f64) -> (FormationProblem, Vec<Vec<Vec2>>) {
+        let n = 41;
+        let line = |y: f64| -> Vec<Vec2> { (0..n).map(|k| Vec2::new(0.2 * k as f64, y)).collect() };
+        let problem = FormationProblem {
+            dt: 0.2,
+            a_max: 3.0,
+            r_safe: 0.4,
+            flight_margin: 0.01,
+            weights: Weights::default(),
+            shape: vec![Vec2::zeros(); 3],
+            start_heading: 0.0,
+            center: vec![
+                CenterPose {
+                    x: 0.0,
+                    y: 1.0,
+                    heading: 0.0
+                };
+                n
+            ],
+            drones: (0..3)
+                .map(|i| DroneProblem {
+                    id: i + 1,
+                    start: Vec2::zeros(),
+                    goal: Vec2::zeros(),
+                    path: Vec::new(),
+                    corridors: Vec::new(),
+                })
+                .collect(),
+            obstacles: Some(Obstacles {
+                map: MapSpec {
+                    width: 10.0,
+                    height: 10.0,
+                    resolution: 0.1,
+                    circles: vec![Circle {
+                        center: [4.0, tree_y],
+                        radius: 0.2,
+                    }],
+                    rects: Vec::new(),
+                },
+                safe_distance: 0.3,
+            }),
+        };
+        (problem, vec![line(0.0), line(1.0), line(2.0)])
+    }
+
+    /// `positions` with UAV 0 dodging to `y` for one sample mid-run.
+    fn dodging(positions: &[Vec<Vec2>], y: f64) -> Vec<Vec<Vec2>> {
+        let mut trial = positions.to_vec();
+        trial[0][20].y = y;
+        trial
+    }
+
+    #[test]
+    fn a_joint_cluster_that_breaks_separation_or_strays_is_refused() {
+        let only_0 = [true, false, false];
+        // Without the map only the separation counts: UAV 0 dodging 0.5 m towards UAV 1
+        // keeps R_safe from it.
+        let (mut problem, positions) = three_abreast(-5.0);
+        let map = problem.obstacles.take();
+        assert!(keeps_cluster(&problem, &dodging(&positions, 0.5), &only_0));
+        // 0.7 m: 0.3 m from UAV 1, which was not in the cluster and had no row against it.
+        assert!(!keeps_cluster(&problem, &dodging(&positions, 0.7), &only_0));
+        // UAVs 1 and 2 closer than R_safe is not the cluster's doing (a round checked them).
+        let mut squeezed = dodging(&positions, 0.5);
+        squeezed[2] = squeezed[2].iter().map(|p| Vec2::new(p.x, 1.3)).collect();
+        assert!(keeps_cluster(&problem, &squeezed, &only_0));
+        // With it the flown curves count too: the spline through the 0.5 m dodge strays
+        // towards UAV 1 by more than the 10 mm margin and the 0.1 m to spare.
+        problem.obstacles = map;
+        assert!(!keeps_cluster(&problem, &dodging(&positions, 0.5), &only_0));
+        // Dodging 0.3 m away from the others, 0.35 m from a tree's edge: the curve strays
+        // past the 50 mm to spare there; 0.8 m from it, it does not.
+        let (near_tree, positions) = three_abreast(-0.85);
+        assert!(!keeps_cluster(
+            &near_tree,
+            &dodging(&positions, -0.3),
+            &only_0
+        ));
+        let (far_tree, positions) = three_abreast(-1.3);
+        assert!(keeps_cluster(
+            &far_tree,
+            &dodging(&positions, -0.3),
+            &only_0
+        ));
     }
 
     #[test]
