@@ -310,7 +310,17 @@ fn a_crowded_turn_plans_with_whole_steps() {
 /// The simultaneous objective over the ordered one on a map both schemes must plan (from
 /// the searched paths); panics naming `what` where one does not.
 fn planned_ratio(circles: &[(f64, f64, f64)], formation: Formation, what: &str) -> f64 {
-    match compare(circles, formation, Start::Searched) {
+    planned_ratio_with(circles, formation, OptimizeSettings::default(), what)
+}
+
+/// [`planned_ratio`] with the simultaneous scheme's `settings`.
+fn planned_ratio_with(
+    circles: &[(f64, f64, f64)],
+    formation: Formation,
+    settings: OptimizeSettings,
+    what: &str,
+) -> f64 {
+    match compare_with(circles, formation, Start::Searched, settings) {
         Outcome::Skipped => panic!("the ordered scheme no longer plans {what}"),
         Outcome::Infeasible(e) => panic!("ordered planned {what}, simultaneous: {e}"),
         Outcome::Ratio(r) => r,
@@ -336,11 +346,7 @@ fn the_joint_stage_moves_a_pressed_line() {
             joint_cluster,
             ..OptimizeSettings::default()
         };
-        match compare_with(SQUEEZE, ROWS, Start::Searched, settings) {
-            Outcome::Ratio(r) => r,
-            Outcome::Skipped => panic!("the ordered scheme no longer plans the squeeze"),
-            Outcome::Infeasible(e) => panic!("the simultaneous scheme: {e}"),
-        }
+        planned_ratio_with(SQUEEZE, ROWS, settings, "the squeeze")
     };
     let rounds_only = ratio(0);
     let joined = ratio(OptimizeSettings::default().joint_cluster);
@@ -416,17 +422,13 @@ fn the_free_round_finds_where_the_uavs_meet() {
                 free_round,
                 ..OptimizeSettings::default()
             };
-            match compare_with(circles, formation, Start::Searched, settings) {
-                Outcome::Ratio(r) => r,
-                Outcome::Skipped => panic!("the ordered scheme no longer plans {what}"),
-                Outcome::Infeasible(e) => panic!("{what}, the simultaneous scheme: {e}"),
-            }
+            planned_ratio_with(circles, formation, settings, what)
         };
         let searched = ratio(false);
         let free = ratio(true);
         assert!(
             searched > 1.03,
-            "{what} from the searched paths: {:+.2} % (no longer crossing elsewhere)",
+            "{what} from the searched paths: {:+.2} % (no longer worse from there)",
             100.0 * (searched - 1.0)
         );
         assert!(
