@@ -2,7 +2,7 @@
 //! whole planner, judged by the independent checker like every shipped scenario.
 //!
 //! The searched horizon (L = 528) is infeasible; the horizon repair plans at L = 632. About
-//! 3.9 s in the test profile on a 2-core machine, 2.7 s in release (README, Planner).
+//! 3.3 s in the test profile on a 2-core machine, 2.1–2.7 s in release (README, Planner).
 
 mod optimize_support;
 

@@ -1,8 +1,8 @@
 //! swarm16 across cruise speeds. The priority-ordered scheme fell off a cliff at some (1.5 and
 //! 2.2 m/s failed on a named separation error: UAV i ignored the UAVs after it); the
 //! simultaneous scheme must plan at every one from 1.0 to 3.0 m/s in 0.1 m/s steps and pass
-//! the independent checker. The 21 plans are spread over the cores: 34 s in the test profile
-//! on a 2-core machine, 29 s in release.
+//! the independent checker. The 21 plans are spread over the cores: 15.7 s in the test
+//! profile on a 2-core machine (README, swarm16).
 
 mod optimize_support;
 
