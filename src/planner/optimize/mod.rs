@@ -111,7 +111,8 @@ pub struct DroneProblem {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OptimizeSettings {
     pub scheme: Scheme,
-    /// Cap on QP solves per UAV (the ordered scheme) or on rounds (the simultaneous one).
+    /// Cap on QP solves per UAV (the ordered scheme) or on rounds (the simultaneous one, its
+    /// free round not counted).
     pub max_scp_iterations: u32,
     /// Stop when no sample moves more than this between iterates, m.
     pub tolerance: f64,
