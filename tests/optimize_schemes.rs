@@ -301,7 +301,8 @@ const CROWDED: &[(f64, f64, f64)] = &[
 ];
 
 /// Rounds damped to a half step (the default before) reached their cap of 25 on
-/// [`CROWDED`] with two UAVs 5 cm apart; whole steps plan it, in 16 rounds.
+/// [`CROWDED`] with two UAVs 5 cm apart; whole steps plan it, in 16 rounds from the searched
+/// paths (0.74 % above the ordered plan) and in 8 from the free round (2.29 % below it).
 #[test]
 fn a_crowded_turn_plans_with_whole_steps() {
     planned_ratio(CROWDED, ROWS, "the crowded turn");
@@ -443,11 +444,11 @@ fn the_free_round_finds_where_the_uavs_meet() {
 /// point of the rounds and the joint stage: a square through three trees, 2.6 % worse
 /// (2.4 % without the free round, 7.4 % without the joint stage too; the rounds settle
 /// 3.3 % above the ordered plan, and run to 1e-5 of their objective they stay there), and a
-/// square through six, 2.5 % worse (0.2 % without the free round), maps of proptest's 200
-/// for [`simultaneous_is_feasible_where_ordered_is`] and of its sampler's 200, past the 64
-/// each runs. Started from the ordered plans, the rounds keep them
-/// ([`the_rounds_keep_the_ordered_plan`]). [`CROWDED`] was one, 4.5 % worse; the joint
-/// stage ends it 0.7 % worse. Run with `--ignored`.
+/// square through six, 2.5 % worse (0.2 % without the free round): a map of proptest's 200
+/// for [`simultaneous_is_feasible_where_ordered_is`], past the 64 it runs, and one of its
+/// sampler's 200 ([`the_rounds_keep_the_ordered_plan`] runs the first 32). Started from the
+/// ordered plans, the rounds keep them. [`CROWDED`] was one, 4.5 % worse; the joint stage
+/// ended it 0.7 % worse, and from the free round it is 2.3 % better. Run with `--ignored`.
 #[test]
 #[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
 fn known_gaps_of_the_simultaneous_scheme() {

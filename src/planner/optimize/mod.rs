@@ -129,8 +129,8 @@ pub struct OptimizeSettings {
     /// 21 cruise speeds, 600 random maps of the scheme comparison's two families: the 470
     /// that both schemes plan, in at most 12 rounds), and a half step (the default before)
     /// left one random map unplanned: six UAVs crowding at a turn, two 5 cm apart when the
-    /// rounds reached their cap, where the whole step plans it in 16 rounds
-    /// (`tests/optimize_schemes.rs`, `a_crowded_turn_plans_with_whole_steps`).
+    /// rounds reached their cap, where the whole step plans it in 16 rounds (8 from the free
+    /// round; `tests/optimize_schemes.rs`, `a_crowded_turn_plans_with_whole_steps`).
     pub damping: f64,
     /// Worker threads for the simultaneous rounds; 0 = one per available core.
     pub threads: usize,

@@ -197,7 +197,7 @@ fn free_round(
         problem,
         boxes,
         fixed,
-        positions: &at.positions.clone(),
+        positions: &at.positions,
         planes: &planes,
         references: &references,
     };
