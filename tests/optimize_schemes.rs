@@ -2,7 +2,7 @@
 //! that wherever the ordered scheme finds trajectories the simultaneous one does too, with an
 //! objective (13a) never more than 2 % worse. The first holds on every map measured; the
 //! second on most: over 800 maps of the two families below (200 of each sampler, 200 of
-//! each of proptest's), 657 that both schemes plan, 593 are within 0.1 %, 18 more than 2 %
+//! each of proptest's), 657 that both schemes plan, 594 are within 0.1 %, 18 more than 2 %
 //! better (up to 42.0 %), 2 more than 2 % worse (2.5 and 2.6 %,
 //! [`known_gaps_of_the_simultaneous_scheme`]). Both schemes stop at fixed points of their
 //! iterations, and the simultaneous rounds have more of them: a pair's side sticks from
@@ -97,8 +97,9 @@ enum Outcome {
     Skipped,
     /// The ordered scheme planned it and the simultaneous one did not.
     Infeasible(String),
-    /// Both planned it: the simultaneous objective over the ordered one.
-    Ratio(f64),
+    /// Both planned it: the simultaneous objective over the ordered one, and the
+    /// simultaneous scheme's rounds (its free round counted).
+    Ratio(f64, u32),
 }
 
 /// Where the simultaneous rounds start.
@@ -163,7 +164,7 @@ fn compare_with(
         simultaneous.rounds,
         simultaneous.joined
     );
-    Outcome::Ratio(s / o)
+    Outcome::Ratio(s / o, simultaneous.rounds)
 }
 
 /// The objective (13a) of a plan.
@@ -180,6 +181,26 @@ fn square_trees() -> impl Strategy<Value = Vec<(f64, f64, f64)>> {
 /// The six-in-rows family's trees: 6–11 of 0.8–2.2 m.
 fn row_trees() -> impl Strategy<Value = Vec<(f64, f64, f64)>> {
     prop::collection::vec((10.0..30.0f64, 8.0..32.0f64, 0.8..2.2f64), 6..12)
+}
+
+/// The first `n` maps proptest draws from `trees` with seed 14, as the `proptest!` tests
+/// below do (the first 64 are [`simultaneous_is_feasible_where_ordered_is`]' for the square).
+fn drawn(trees: impl Strategy<Value = Vec<(f64, f64, f64)>>, n: u32) -> Vec<Vec<(f64, f64, f64)>> {
+    use proptest::test_runner::{Config, RngSeed, TestRunner};
+    let maps = std::sync::Mutex::new(Vec::new());
+    let mut runner = TestRunner::new(Config {
+        cases: n,
+        rng_seed: RngSeed::Fixed(14),
+        failure_persistence: None,
+        ..Config::default()
+    });
+    runner
+        .run(&trees, |circles| {
+            maps.lock().expect("no panic while drawing").push(circles);
+            Ok(())
+        })
+        .expect("drawing maps cannot fail");
+    maps.into_inner().expect("no panic while drawing")
 }
 
 /// `n` maps of `trees`, the same on every run.
@@ -211,7 +232,7 @@ proptest! {
         match compare(&circles, SQUARE, Start::Searched) {
             Outcome::Skipped => {}
             Outcome::Infeasible(e) => prop_assert!(false, "ordered planned, simultaneous: {e}"),
-            Outcome::Ratio(r) => prop_assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0)),
+            Outcome::Ratio(r, _) => prop_assert!(r <= 1.02, "simultaneous {:+.2} %", 100.0 * (r - 1.0)),
         }
     }
 }
@@ -233,7 +254,7 @@ fn six_in_rows_through_denser_trees() {
         match compare(&circles, ROWS, Start::Searched) {
             Outcome::Skipped => {}
             Outcome::Infeasible(e) => panic!("ordered planned {circles:?}, simultaneous: {e}"),
-            Outcome::Ratio(r) => ratios.push(r),
+            Outcome::Ratio(r, _) => ratios.push(r),
         }
     }
     ratios.sort_by(f64::total_cmp);
@@ -274,7 +295,7 @@ fn the_rounds_keep_the_ordered_plan() {
             match compare(&circles, formation, Start::Ordered) {
                 Outcome::Skipped => {}
                 Outcome::Infeasible(e) => panic!("from the ordered plan of {circles:?}: {e}"),
-                Outcome::Ratio(r) => ratios.push(r),
+                Outcome::Ratio(r, _) => ratios.push(r),
             }
         }
     }
@@ -324,7 +345,7 @@ fn planned_ratio_with(
     match compare_with(circles, formation, Start::Searched, settings) {
         Outcome::Skipped => panic!("the ordered scheme no longer plans {what}"),
         Outcome::Infeasible(e) => panic!("ordered planned {what}, simultaneous: {e}"),
-        Outcome::Ratio(r) => r,
+        Outcome::Ratio(r, _) => r,
     }
 }
 
@@ -472,4 +493,90 @@ fn known_gaps_of_the_simultaneous_scheme() {
         .map(|r| format!("{:+.2} %", 100.0 * (r - 1.0)))
         .collect();
     assert!(gaps.is_empty(), "simultaneous past 2 %: {gaps:?}");
+}
+
+/// The scheme comparison's figures (this file's doc, the README's "Simultaneous vs
+/// ordered"): 800 maps, 200 of each family's sampler ([`sample`]) and 200 of each family's
+/// strategy as proptest draws them ([`drawn`]), planned by both schemes. Prints the counts
+/// the README gives and asserts them, so that a change that loses a map fails here. 31 s in
+/// release on two cores, after the build; run with
+/// `cargo test --release --test optimize_schemes -- --ignored --nocapture over_800`.
+#[test]
+#[ignore = "minutes: the 800 maps behind the README's scheme comparison"]
+fn the_scheme_comparison_over_800_maps() {
+    let sets = [
+        ("square, sampler", SQUARE, sample(square_trees(), 200)),
+        ("square, proptest", SQUARE, drawn(square_trees(), 200)),
+        ("six in rows, sampler", ROWS, sample(row_trees(), 200)),
+        ("six in rows, proptest", ROWS, drawn(row_trees(), 200)),
+    ];
+    // Each set on its own thread; a map's outcome does not depend on the threads.
+    let outcomes: Vec<(&str, usize, Outcome)> = std::thread::scope(|scope| {
+        let running: Vec<_> = sets
+            .iter()
+            .map(|(name, formation, maps)| {
+                scope.spawn(move || {
+                    maps.iter()
+                        .enumerate()
+                        .map(|(k, circles)| {
+                            (*name, k, compare(circles, *formation, Start::Searched))
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        running
+            .into_iter()
+            .flat_map(|h| h.join().expect("a set's thread panicked"))
+            .collect()
+    });
+    let mut ratios = Vec::new();
+    let mut rounds = Vec::new();
+    let mut only_ordered = Vec::new();
+    let mut past = Vec::new();
+    for (name, k, outcome) in &outcomes {
+        match outcome {
+            Outcome::Skipped => {}
+            Outcome::Infeasible(e) => only_ordered.push(format!("{name} {k}: {e}")),
+            Outcome::Ratio(r, n) => {
+                ratios.push(*r);
+                rounds.push(*n);
+                if *r > 1.02 {
+                    past.push(format!("{name} {k}: {:+.2} %", 100.0 * (r - 1.0)));
+                }
+            }
+        }
+    }
+    ratios.sort_by(f64::total_cmp);
+    let count = |f: &dyn Fn(f64) -> bool| ratios.iter().filter(|&&r| f(r)).count();
+    let within = count(&|r| (r - 1.0).abs() <= 1e-3);
+    let better = count(&|r| r < 0.98);
+    let slightly_worse = count(&|r| r > 1.001 && r <= 1.02);
+    let median = ratios[ratios.len() / 2];
+    let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+    let mean_rounds = f64::from(rounds.iter().sum::<u32>()) / rounds.len() as f64;
+    let best = ratios.first().copied().unwrap_or(1.0);
+    eprintln!(
+        "{} maps planned by both: {within} within 0.1 %, {better} more than 2 % better (best \
+         {:+.2} %), {slightly_worse} 0.1–2 % worse, {} past 2 % {past:?}; median {median:.5}, \
+         mean {mean:.5}; rounds {mean_rounds:.2} on average, at most {}; only the ordered \
+         scheme plans {only_ordered:?}",
+        ratios.len(),
+        100.0 * (best - 1.0),
+        past.len(),
+        rounds.iter().max().copied().unwrap_or(0),
+    );
+    assert!(
+        only_ordered.is_empty(),
+        "only the ordered scheme plans {only_ordered:?}"
+    );
+    assert!(
+        ratios.len() >= 650,
+        "only {} maps planned by both",
+        ratios.len()
+    );
+    assert!((median - 1.0).abs() < 1e-3, "median {median}");
+    assert!(within >= 590, "{within} within 0.1 %");
+    // Issue 14 asks for none; these are the two of [`known_gaps_of_the_simultaneous_scheme`].
+    assert!(past.len() <= 2, "past 2 %: {past:?}");
 }

@@ -1,7 +1,8 @@
 //! Fifty UAVs (a 10 × 5 grid on a 300 × 300 m map with a seeded forest, `swarm50.toml`): the
 //! whole planner, judged by the independent checker like every shipped scenario.
 //!
-//! The searched horizon (L = 528) is infeasible; the horizon repair plans at L = 632. About
+//! The searched horizon (L = 528) is infeasible (UAV 9 would leave its corridor at step 442);
+//! the horizon repair plans at L = 632, and the plan's metrics say so and why. About
 //! 3.3 s in the test profile on a 2-core machine, 2.1–2.7 s in release (README, Planner).
 
 mod optimize_support;
@@ -34,4 +35,11 @@ fn swarm50_plans_and_passes_the_independent_checker() {
         started.elapsed().as_secs_f64()
     );
     assert!(bad.is_empty(), "swarm50: {bad:#?}");
+    // The plan says that, and why, so an operator sees why it flies longer than searched.
+    assert_eq!(metrics.horizon_repaired_from, Some(528));
+    let reason = metrics.horizon_repair_reason.as_deref().unwrap_or_default();
+    assert!(
+        reason.contains("safe corridor"),
+        "repair reason: {reason:?}"
+    );
 }

@@ -54,6 +54,12 @@ pub fn run(args: PlanArgs) -> anyhow::Result<ExitCode> {
         plan.horizon() as f64 * plan.dt,
         plan.dt
     );
+    if let Some(m) = &plan.metrics
+        && let Some(from) = m.horizon_repaired_from
+    {
+        let reason = m.horizon_repair_reason.as_deref().unwrap_or("not recorded");
+        println!("horizon repaired: the searched L = {from} was infeasible ({reason})");
+    }
     let stages: Vec<String> = plan
         .timing_ms
         .iter()

@@ -54,6 +54,9 @@ pub struct PlanMetrics {
     /// When the first horizon was infeasible and a longer one was used: the first L.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub horizon_repaired_from: Option<usize>,
+    /// Why the first horizon was infeasible (the optimizer's error on it), when it was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_repair_reason: Option<String>,
 }
 
 /// How the optimization stage went as a whole.
@@ -167,6 +170,7 @@ pub fn plan_metrics(
         optimizer: None,
         flown: None,
         horizon_repaired_from: None,
+        horizon_repair_reason: None,
     }
 }
 

@@ -222,6 +222,8 @@ pub struct StageOutput {
     /// L + 1 of the first attempt, and of the accepted one (larger after a repair).
     pub points_searched: usize,
     pub points_used: usize,
+    /// Why the first attempt failed, when a longer horizon was used.
+    pub repair_reason: Option<String>,
 }
 
 /// The problem for a scenario on aligned center, paths and corridors.
@@ -269,6 +271,7 @@ pub fn optimize_stage(
         ..OptimizeSettings::default()
     };
     let points = result.aligned.center.len();
+    let started = std::time::Instant::now();
     let first = match flown_optimize(scenario, problem_for(scenario, &result.aligned), &settings) {
         Ok((optimized, flown)) => {
             return Ok(StageOutput {
@@ -276,11 +279,15 @@ pub fn optimize_stage(
                 flown,
                 points_searched: points,
                 points_used: points,
+                repair_reason: None,
             });
         }
         Err(e) if e.horizon_may_help() => e,
         Err(e) => return Err(e.into()),
     };
+    // An operator who sees a longer flight than searched should find why in the log.
+    let ms = started.elapsed().as_secs_f64() * 1e3;
+    tracing::info!(horizon = points - 1, reason = %first, ms, "searched horizon infeasible; re-densifying");
     let ids: Vec<u32> = scenario.drones.iter().map(|d| d.id).collect();
     let mut tried = Vec::new();
     for factor in HORIZON_REPAIRS {
@@ -306,6 +313,7 @@ pub fn optimize_stage(
                 flown,
                 points_searched: points,
                 points_used: used,
+                repair_reason: Some(first.to_string()),
             });
         }
     }
@@ -414,5 +422,6 @@ fn attach(plan: &mut Plan, scenario: &Scenario, stage: StageOutput) {
     if stage.points_used != stage.points_searched {
         metrics.horizon_repaired_from = Some(stage.points_searched.saturating_sub(1));
     }
+    metrics.horizon_repair_reason = stage.repair_reason;
     plan.metrics = Some(metrics);
 }
