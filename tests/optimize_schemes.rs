@@ -469,7 +469,12 @@ fn the_free_round_finds_where_the_uavs_meet() {
 /// for [`simultaneous_is_feasible_where_ordered_is`], past the 64 it runs, and one of its
 /// sampler's 200 ([`the_rounds_keep_the_ordered_plan`] runs the first 32). Started from the
 /// ordered plans, the rounds keep them. [`CROWDED`] was one, 4.5 % worse; the joint stage
-/// ended it 0.7 % worse, and from the free round it is 2.3 % better. Run with `--ignored`.
+/// ended it 0.7 % worse, and from the free round it is 2.3 % better. On both maps the two
+/// plans pass UAVs on different sides: through three trees the ordered plan swings UAV 1
+/// round the outside of UAV 0 (against the formation's side) and UAV 1 pays 21 % less there;
+/// through six the square folds along the other diagonal (ordered: UAVs 0 and 2 close,
+/// rounds: 1 and 3). Round 1 chooses a pair's side, and nothing after it changes sides. Run
+/// with `--ignored`.
 #[test]
 #[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
 fn known_gaps_of_the_simultaneous_scheme() {
