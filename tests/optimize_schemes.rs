@@ -473,8 +473,8 @@ fn the_free_round_finds_where_the_uavs_meet() {
 /// plans pass UAVs on different sides: through three trees the ordered plan swings UAV 1
 /// round the outside of UAV 0 (against the formation's side) and UAV 1 pays 21 % less there;
 /// through six the square folds along the other diagonal (ordered: UAVs 0 and 2 close,
-/// rounds: 1 and 3). Round 1 chooses a pair's side, and nothing after it changes sides. Run
-/// with `--ignored`.
+/// rounds: 1 and 3). A pair split in round 1 keeps that side through the rounds and the
+/// joint stage. Run with `--ignored`.
 #[test]
 #[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
 fn known_gaps_of_the_simultaneous_scheme() {
