@@ -3,8 +3,9 @@
 //! independent checker like every shipped scenario.
 //!
 //! The searched horizon (L = 528) is infeasible (UAV 9 would leave its corridor at step 442);
-//! the horizon repair plans at L = 632, and the plan says so and why. About 3.3 s in the test
-//! profile on a 2-core machine, 2.1–2.7 s in release (README, Planner).
+//! the horizon repair plans at L = 632, and the plan says so and why. About 4.6 s in the test
+//! profile on a 2-core machine (the library's plan alone: 3.3 s), 2.1–2.7 s in release
+//! (README, Planner).
 
 mod optimize_support;
 
