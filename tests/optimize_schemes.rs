@@ -1,20 +1,23 @@
 //! The simultaneous scheme against the paper's priority order on random maps. Issue 14 asks
 //! that wherever the ordered scheme finds trajectories the simultaneous one does too, with an
 //! objective (13a) never more than 2 % worse. The first holds on every map measured; the
-//! second on most: over 800 maps of the two families below (200 of each sampler, 200 of
-//! each of proptest's), 657 that both schemes plan, 594 are within 0.1 %, 18 more than 2 %
-//! better (up to 42.0 %), 2 more than 2 % worse (2.5 and 2.6 %,
-//! [`known_gaps_of_the_simultaneous_scheme`]). Both schemes stop at fixed points of their
-//! iterations, and the simultaneous rounds have more of them: a pair's side sticks from
-//! round 1 on, so the rounds start from where each UAV would fly alone (the free round,
-//! [`the_free_round_finds_where_the_uavs_meet`]; without it 4 were past 2 %, up to
-//! 16.3 %); and where both UAVs of a pair press on their dividing line, any place of the
-//! line is one, so the joint stage solves such UAVs together and moves the line
-//! ([`the_joint_stage_moves_a_pressed_line`]; without it 7 were past 2 %, up to 6.1 %).
+//! second too on every map measured: over 800 maps of the two families below (200 of each
+//! sampler, 200 of each of proptest's; [`the_scheme_comparison_over_800_maps`]), 657 that
+//! both schemes plan, 594 are within 0.1 %, 20 more than 2 % better (up to 42.0 %), none
+//! more than 2 % worse (the worst +0.74 %), and so on three more seeds' 800 maps (1934 that
+//! both plan). Both schemes stop at fixed points of their iterations, and the simultaneous
+//! rounds have more of them: a pair's side sticks from round 1 on, so the rounds start from
+//! where each UAV would fly alone (the free round,
+//! [`the_free_round_finds_where_the_uavs_meet`]; without it 24 were past 2 %), and round 1
+//! keeps the side each pair passes on there unless they nearly collide
+//! ([`the_maps_where_round_1_took_the_formations_sides`]; with the formation's sides 2 were
+//! past 2 %, up to 2.6 %); and where both UAVs of a pair press on their dividing line, any
+//! place of the line is one, so the joint stage solves such UAVs together and moves the line
+//! ([`the_joint_stage_moves_a_pressed_line`]; without it 4 were past 2 %, up to 11.5 %).
 //! Started from the ordered plan, the rounds keep it ([`the_rounds_keep_the_ordered_plan`]).
 //!
 //! Of the 57 maps of this seed that both schemes plan, the simultaneous one is at most
-//! 0.21 % worse and up to 0.42 % better. Round 1 holds the formation's neighbours apart
+//! 0.15 % worse and up to 2.57 % better. Round 1 holds the formation's neighbours apart
 //! (`split_planes`' wide split): without it, where the formation compresses through the
 //! trees, round 1's QPs, seeing no other UAV near where they start, planned pairs within
 //! 1 cm of each other (a map of these 5.73 % worse).
@@ -239,10 +242,8 @@ proptest! {
 
 /// Six UAVs in two rows through 6–11 trees of 0.8–2.2 m, where the rows must thin out and
 /// regroup. Of this sampler's 64 maps both schemes plan 42; the simultaneous scheme plans
-/// every one, none past 2 % of the ordered objective (the worst 0.18 % above it, the best
-/// 25.5 % below). Over 200 maps of this sampler and 200 of proptest's (seed 14) for the
-/// same family, none of the 292 is past 2 % (the worst +1.46 %; 1 without the free round,
-/// +3.95 %). Before round 1 took the formation's
+/// every one, none past 2 % of the ordered objective (the worst 0.14 % above it, the best
+/// 25.7 % below). Before round 1 took the formation's
 /// sides 20 were (up to +107 %), the searched paths' squeezed or swapped sides sticking
 /// through the rounds; before the rounds compared only feasible rounds, 5 (a map of these 64
 /// at +9.92 %, [`a_tight_horizon_runs_past_a_chance_match`]). The bounds below are what was
@@ -277,8 +278,9 @@ fn six_in_rows_through_denser_trees() {
 
 /// Started from the ordered scheme's plan, keeping its sides, the simultaneous rounds keep
 /// it: the split of the separation costs nothing where the two schemes meet, and where the
-/// simultaneous scheme ends worse (the maps of [`known_gaps_of_the_simultaneous_scheme`],
-/// [`LOOP`] without the free round), its rounds stopped at another of their fixed points: a
+/// simultaneous scheme ended worse (the maps of
+/// [`the_maps_where_round_1_took_the_formations_sides`] before round 1 kept the sides pairs
+/// pass on, [`LOOP`] without the free round), its rounds stopped at another of their fixed points: a
 /// pair crossing at another place, or a dividing line that both UAVs press on, left where
 /// the rounds put it. Over 200 maps of each family's sampler and 200
 /// of proptest's six-in-rows maps (470 that both schemes plan), the worst ended 0.95 %
@@ -323,7 +325,9 @@ const CROWDED: &[(f64, f64, f64)] = &[
 
 /// Rounds damped to a half step (the default before) reached their cap of 25 on
 /// [`CROWDED`] with two UAVs 5 cm apart; whole steps plan it, in 16 rounds from the searched
-/// paths (0.74 % above the ordered plan) and in 8 from the free round (2.29 % below it).
+/// paths (0.74 % above the ordered plan), in 8 from the free round with the formation's
+/// sides in round 1 (2.29 % below it), and in 11 keeping the sides the pairs pass on (0.21 %
+/// above it).
 #[test]
 fn a_crowded_turn_plans_with_whole_steps() {
     planned_ratio(CROWDED, ROWS, "the crowded turn");
@@ -349,36 +353,41 @@ fn planned_ratio_with(
     }
 }
 
-/// Six in rows where two UAVs squeeze between trees pressing on their dividing line: the
-/// rounds alone stop 4.7 % above the ordered plan (5.8 % without the free round; UAV 2's
-/// term then 75.7 k against 69.9 k), since any place of a line both press is a fixed point
-/// of theirs; the joint stage solves the pressed UAVs together and ends 0.6 % below it.
+/// Six in rows through eight trees where UAVs press on their dividing lines (a map of
+/// proptest's 200 for this family, past the 64 [`six_in_rows_through_denser_trees`] runs):
+/// the rounds alone stop 11.5 % above the ordered plan in 9 rounds, since any place of a line
+/// both press is a fixed point of theirs; the joint stage solves the pressed UAVs together
+/// (3 moved) and ends 16.6 % below it. (The map this test used before, rounds alone 4.7 %
+/// above, no longer stops at a pressed line since round 1 keeps the sides pairs pass on:
+/// −0.9 % alone, −1.5 % with the joint stage.)
 #[test]
 fn the_joint_stage_moves_a_pressed_line() {
-    const SQUEEZE: &[(f64, f64, f64)] = &[
-        (26.12, 26.71, 2.19),
-        (23.98, 19.82, 2.02),
-        (18.41, 25.52, 1.68),
-        (12.03, 19.51, 1.04),
-        (25.70, 21.23, 1.78),
-        (21.93, 22.33, 1.89),
+    const PRESSED: &[(f64, f64, f64)] = &[
+        (12.47, 24.78, 1.17),
+        (25.33, 31.63, 2.07),
+        (15.26, 22.91, 1.87),
+        (18.88, 11.22, 1.62),
+        (13.81, 19.47, 1.61),
+        (17.36, 16.50, 1.50),
+        (12.37, 28.95, 1.20),
+        (25.86, 9.98, 0.92),
     ];
     let ratio = |joint_cluster| {
         let settings = OptimizeSettings {
             joint_cluster,
             ..OptimizeSettings::default()
         };
-        planned_ratio_with(SQUEEZE, ROWS, settings, "the squeeze")
+        planned_ratio_with(PRESSED, ROWS, settings, "the pressed lines")
     };
     let rounds_only = ratio(0);
     let joined = ratio(OptimizeSettings::default().joint_cluster);
     assert!(
-        rounds_only > 1.04,
+        rounds_only > 1.05,
         "the rounds alone: {:+.2} % (the map no longer shows a pressed line)",
         100.0 * (rounds_only - 1.0)
     );
     assert!(
-        joined < 1.0,
+        joined < 0.9,
         "with the joint stage: {:+.2} %",
         100.0 * (joined - 1.0)
     );
@@ -434,7 +443,9 @@ const NINE: &[(f64, f64, f64)] = &[
 /// another place of the loop than in the ordered plan: 16.3 % worse; [`NINE`] 3.9 % worse.
 /// Started from the free round (each UAV solved alone), round 1 moves them 0.68 m and keeps
 /// every pair 0.48 m apart, and the rounds end 0.1 % better in 4 (the free round one of
-/// them); [`NINE`] 1.5 % worse.
+/// them); [`NINE`] 1.5 % worse. (Measured with the formation's sides in round 1; keeping
+/// the sides the pairs pass on, the loop goes from 16.3 % worse to 0.2 % better, and
+/// [`NINE`] from 2.8 % to 0.01 % worse.)
 #[test]
 fn the_free_round_finds_where_the_uavs_meet() {
     for (circles, formation, what) in [(LOOP, SQUARE, "the loop"), (NINE, ROWS, "six through nine")]
@@ -449,7 +460,7 @@ fn the_free_round_finds_where_the_uavs_meet() {
         let searched = ratio(false);
         let free = ratio(true);
         assert!(
-            searched > 1.03,
+            searched > 1.02,
             "{what} from the searched paths: {:+.2} % (no longer worse from there)",
             100.0 * (searched - 1.0)
         );
@@ -461,23 +472,20 @@ fn the_free_round_finds_where_the_uavs_meet() {
     }
 }
 
-/// The two maps where the simultaneous scheme misses issue 14's 2 % today, each at a fixed
-/// point of the rounds and the joint stage: a square through three trees, 2.6 % worse
-/// (2.4 % without the free round, 7.4 % without the joint stage too; the rounds settle
-/// 3.3 % above the ordered plan, and run to 1e-5 of their objective they stay there), and a
-/// square through six, 2.5 % worse (0.2 % without the free round): a map of proptest's 200
-/// for [`simultaneous_is_feasible_where_ordered_is`], past the 64 it runs, and one of its
-/// sampler's 200 ([`the_rounds_keep_the_ordered_plan`] runs the first 32). Started from the
-/// ordered plans, the rounds keep them. [`CROWDED`] was one, 4.5 % worse; the joint stage
-/// ended it 0.7 % worse, and from the free round it is 2.3 % better. On both maps the two
-/// plans pass UAVs on different sides: through three trees the ordered plan swings UAV 1
-/// round the outside of UAV 0 (against the formation's side) and UAV 1 pays 21 % less there;
-/// through six the square folds along the other diagonal (ordered: UAVs 0 and 2 close,
-/// rounds: 1 and 3). A pair split in round 1 keeps that side through the rounds and the
-/// joint stage. Run with `--ignored`.
+/// The two maps where the simultaneous scheme missed issue 14's 2 % while round 1 split
+/// every close pair along the formation's side: a square through three trees, 2.6 % worse
+/// (the rounds settled 3.3 % above the ordered plan, and run to 1e-5 of their objective
+/// they stayed there; the joint stage took 0.6 % off), and a square through six, 2.5 %
+/// worse: a map of proptest's 200 for [`simultaneous_is_feasible_where_ordered_is`], past
+/// the 64 it runs, and one of its sampler's 200. On both the two plans passed UAVs on
+/// different sides: through three trees the ordered plan swings UAV 1 round the outside of
+/// UAV 0 at a turn (against the formation's side) and UAV 1 pays 21 % less there; through
+/// six the square folded along the other diagonal (ordered: UAVs 0 and 2 close, rounds: 1
+/// and 3). A pair split in round 1 keeps that side through the rounds and the joint stage,
+/// so round 1 now keeps the side a pair passes on in the free round unless the two nearly
+/// collide there: +0.13 % and +0.30 %.
 #[test]
-#[ignore = "issue 14: two maps where the simultaneous scheme is more than 2 % worse"]
-fn known_gaps_of_the_simultaneous_scheme() {
+fn the_maps_where_round_1_took_the_formations_sides() {
     const THREE: &[(f64, f64, f64)] = &[
         (13.82, 17.43, 1.48),
         (22.69, 28.90, 2.68),
@@ -491,13 +499,14 @@ fn known_gaps_of_the_simultaneous_scheme() {
         (25.32, 13.28, 1.46),
         (21.99, 22.31, 1.95),
     ];
-    let gaps: Vec<String> = [(THREE, SQUARE), (SIX, SQUARE)]
-        .into_iter()
-        .map(|(circles, formation)| planned_ratio(circles, formation, &format!("{circles:?}")))
-        .filter(|&r| r > 1.02)
-        .map(|r| format!("{:+.2} %", 100.0 * (r - 1.0)))
-        .collect();
-    assert!(gaps.is_empty(), "simultaneous past 2 %: {gaps:?}");
+    for (circles, what) in [(THREE, "three trees"), (SIX, "six trees")] {
+        let r = planned_ratio(circles, SQUARE, what);
+        assert!(
+            r <= 1.01,
+            "{what}: simultaneous {:+.2} %",
+            100.0 * (r - 1.0)
+        );
+    }
 }
 
 /// The scheme comparison's figures (this file's doc, the README's "Simultaneous vs
@@ -582,6 +591,6 @@ fn the_scheme_comparison_over_800_maps() {
     );
     assert!((median - 1.0).abs() < 1e-3, "median {median}");
     assert!(within >= 590, "{within} within 0.1 %");
-    // Issue 14 asks for none; these are the two of [`known_gaps_of_the_simultaneous_scheme`].
-    assert!(past.len() <= 2, "past 2 %: {past:?}");
+    // Issue 14 asks for none.
+    assert!(past.is_empty(), "past 2 %: {past:?}");
 }

@@ -129,8 +129,10 @@ pub struct OptimizeSettings {
     /// 21 cruise speeds, 600 random maps of the scheme comparison's two families: the 470
     /// that both schemes plan, in at most 12 rounds), and a half step (the default before)
     /// left one random map unplanned: six UAVs crowding at a turn, two 5 cm apart when the
-    /// rounds reached their cap, where the whole step plans it in 16 rounds (8 from the free
-    /// round; `tests/optimize_schemes.rs`, `a_crowded_turn_plans_with_whole_steps`).
+    /// rounds reached their cap, where the whole step plans it in 16 rounds (11 from the free
+    /// round; `tests/optimize_schemes.rs`, `a_crowded_turn_plans_with_whole_steps`). Over
+    /// four seeds' 800 random maps (2591 that both schemes plan) one took all 25 rounds and
+    /// ended at the cap, feasible and 4.4 % below the ordered plan.
     pub damping: f64,
     /// Worker threads for the simultaneous rounds; 0 = one per available core.
     pub threads: usize,
@@ -147,10 +149,11 @@ pub struct OptimizeSettings {
     /// pair's side sticks from then on; the searched paths are not where the UAVs go, and
     /// from them round 1 left pairs closer than R_safe where it had no row between them
     /// and the first rounds moved UAVs metres at a time. Over the scheme comparison's 800
-    /// random maps (657 that both schemes plan) the free round leaves 2 more than 2 %
+    /// random maps (657 that both schemes plan) the free round left 2 more than 2 %
     /// above the ordered plan, at most 2.6 %, where 4 were, up to 16.3 %
     /// (`tests/optimize_schemes.rs`, `the_free_round_finds_where_the_uavs_meet`), and
-    /// the rounds settle sooner.
+    /// the rounds settle sooner. Since round 1 keeps the sides pairs pass on in it (unless
+    /// they nearly collide), none is past 2 %, and without the free round 24 are.
     pub free_round: bool,
     /// Once the simultaneous rounds settle, the UAVs whose split half-planes press against
     /// each other are solved together in clusters of at most this many, each pressed pair
@@ -160,7 +163,8 @@ pub struct OptimizeSettings {
     /// clusters place more lines at once and cost more per solve: 6 (the scheme
     /// comparison's six-UAV maps whole) left 3 of its 470 maps more than 2 % above the
     /// ordered plan where the rounds alone left 6, and clusters of 2 left 5 (measured before
-    /// the free round; with it, 2 of 657 where the rounds alone leave 7).
+    /// the free round; with it and round 1 keeping the sides pairs pass on, none of 657
+    /// where the rounds alone leave 4, up to 11.5 %).
     pub joint_cluster: usize,
 }
 

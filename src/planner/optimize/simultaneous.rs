@@ -2,8 +2,8 @@
 //! other UAVs' trajectories of the round before, with each close pair's separation split
 //! between the two. A free round first solves every UAV without separation rows, from the
 //! searched paths ([`free_round`]), so that round 1 splits the pairs where the UAVs would
-//! meet; round 1 splits them along the formation's sides and holds the formation's
-//! neighbours apart too ([`split_planes`](super::split::split_planes)). A round's QPs are
+//! meet; round 1 splits them along the sides they pass on there, or the formation's sides
+//! where they would nearly collide, and holds the formation's neighbours apart too ([`split_planes`](super::split::split_planes)). A round's QPs are
 //! independent, so they run on scoped worker threads, one per core. Each QP is first solved
 //! without the bound rows that have room to spare at the UAV's previous trajectory (and the
 //! far pairs' rows), then checked against all of them ([`super::watch`]). A UAV whose inputs

@@ -127,7 +127,12 @@ impl Split<'_> {
     ) -> Vec2 {
         let dist = closest.norm();
         if self.first_round {
-            return self.fitting(i, j, k, fallback_normal(self.problem, i, j, k));
+            let side = if dist >= FIRST_ROUND_KEEPS_SIDE * self.r {
+                closest / dist
+            } else {
+                fallback_normal(self.problem, i, j, k)
+            };
+            return self.fitting(i, j, k, side);
         }
         if dist >= self.r {
             return closest / dist;
@@ -205,6 +210,18 @@ impl Split<'_> {
         out
     }
 }
+
+/// Round 1 keeps the side a close pair passes on in the trajectories it starts from where
+/// they stay at least this fraction of the split distance apart over the interval; closer,
+/// the formation's side. Where each UAV flying alone (the free round) passes its neighbour
+/// with room, that side is where the two want to be; where they would collide, their side
+/// says little and the formation's decides. Over the scheme comparison's 800 random maps
+/// and three more seeds' 800 (2591 that both schemes plan) this left none more than 2 %
+/// above the priority order, where the formation's side everywhere left 9 (up to +23.1 %;
+/// through three trees the priority order swings a UAV round the outside of its neighbour
+/// at a turn, against the formation's side). Of the fractions tried, 0.3 left two maps
+/// unplanned, 0.4 and 0.45 one or two past 2 %, 0.5 one (+4.75 %).
+const FIRST_ROUND_KEEPS_SIDE: f64 = 0.35;
 
 /// A wide split holds a far pair apart at every this many samples: enough that a UAV cannot
 /// pass through its neighbour between two of them without the smoothness term noticing.
@@ -291,9 +308,10 @@ impl PairSplit {
 /// Round 1 (`first_round`) starts from trajectories that ignore each other (the free
 /// round's, or the searched paths, which may hold a pair on the side the search squeezed or
 /// swapped it to), and a pair's side sticks from round to round.
-/// So round 1 splits every close pair along the formation's side (the shape's relative
-/// vector, turned with the center; the nearest direction with room where the boxes have
-/// none), and also the pairs farther apart than `threshold` whose previous positions come
+/// So round 1 splits every close pair that comes nearer than [`FIRST_ROUND_KEEPS_SIDE`]
+/// of the split distance along the formation's side (the shape's relative vector, turned
+/// with the center), the others along the side they pass on (in both cases the nearest
+/// direction with room where the boxes have none), and also the pairs farther apart than `threshold` whose previous positions come
 /// within one formation spacing more ([`FIRST_ROUND_REACH`]): at every [`WIDE_STRIDE`]th
 /// sample each keeps R_safe/2 on its side of the line through the midpoint of their
 /// previous positions ([`HalfPlane::far`]). Without these the QPs, which all start from
