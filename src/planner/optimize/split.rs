@@ -127,12 +127,14 @@ impl Split<'_> {
     ) -> Vec2 {
         let dist = closest.norm();
         if self.first_round {
-            let side = if dist >= FIRST_ROUND_KEEPS_SIDE * self.r {
-                closest / dist
-            } else {
-                fallback_normal(self.problem, i, j, k)
-            };
-            return self.fitting(i, j, k, side);
+            // The side they pass on only where the boxes have room for it as it is: a
+            // direction turned to fit (a single file) is the formation's to choose, or the
+            // pair's order could flip from one interval to the next.
+            let passing = closest / dist;
+            if dist >= FIRST_ROUND_KEEPS_SIDE * self.r && self.fits(i, j, k, passing) {
+                return passing;
+            }
+            return self.fitting(i, j, k, fallback_normal(self.problem, i, j, k));
         }
         if dist >= self.r {
             return closest / dist;
@@ -212,8 +214,8 @@ impl Split<'_> {
 }
 
 /// Round 1 keeps the side a close pair passes on in the trajectories it starts from where
-/// they stay at least this fraction of the split distance apart over the interval; closer,
-/// the formation's side. Where each UAV flying alone (the free round) passes its neighbour
+/// they stay at least this fraction of the split distance apart over the interval (and the
+/// boxes have room for that side); closer, the formation's side. Where each UAV flying alone (the free round) passes its neighbour
 /// with room, that side is where the two want to be; where they would collide, their side
 /// says little and the formation's decides. Over the scheme comparison's 800 random maps
 /// and three more seeds' 800 (2591 that both schemes plan) this left none more than 2 %
@@ -308,10 +310,10 @@ impl PairSplit {
 /// Round 1 (`first_round`) starts from trajectories that ignore each other (the free
 /// round's, or the searched paths, which may hold a pair on the side the search squeezed or
 /// swapped it to), and a pair's side sticks from round to round.
-/// So round 1 splits every close pair that comes nearer than [`FIRST_ROUND_KEEPS_SIDE`]
-/// of the split distance along the formation's side (the shape's relative vector, turned
-/// with the center), the others along the side they pass on (in both cases the nearest
-/// direction with room where the boxes have none), and also the pairs farther apart than `threshold` whose previous positions come
+/// So round 1 splits a close pair along the side it passes on where the two stay
+/// [`FIRST_ROUND_KEEPS_SIDE`] of the split distance apart and the sample boxes have room for
+/// that side, and otherwise along the formation's side (the shape's relative vector, turned
+/// with the center; the nearest direction with room where the boxes have none), and also the pairs farther apart than `threshold` whose previous positions come
 /// within one formation spacing more ([`FIRST_ROUND_REACH`]): at every [`WIDE_STRIDE`]th
 /// sample each keeps R_safe/2 on its side of the line through the midpoint of their
 /// previous positions ([`HalfPlane::far`]). Without these the QPs, which all start from
