@@ -8,8 +8,8 @@
 //! both plan). Both schemes stop at fixed points of their iterations, and the simultaneous
 //! rounds have more of them: a pair's side sticks from round 1 on, so the rounds start from
 //! where each UAV would fly alone (the free round,
-//! [`the_free_round_finds_where_the_uavs_meet`]; without it 24 were past 2 %), and round 1
-//! keeps the side each pair passes on there unless they nearly collide
+//! [`the_free_round_finds_where_the_uavs_meet`]; without it 4 were past 2 %, up to
+//! 16.3 %), and round 1 keeps the side each pair passes on there unless they nearly collide
 //! ([`the_maps_where_round_1_took_the_formations_sides`]; with the formation's sides 2 were
 //! past 2 %, up to 2.6 %); and where both UAVs of a pair press on their dividing line, any
 //! place of the line is one, so the joint stage solves such UAVs together and moves the line
@@ -443,9 +443,10 @@ const NINE: &[(f64, f64, f64)] = &[
 /// another place of the loop than in the ordered plan: 16.3 % worse; [`NINE`] 3.9 % worse.
 /// Started from the free round (each UAV solved alone), round 1 moves them 0.68 m and keeps
 /// every pair 0.48 m apart, and the rounds end 0.1 % better in 4 (the free round one of
-/// them); [`NINE`] 1.5 % worse. (Measured with the formation's sides in round 1; keeping
-/// the sides the pairs pass on, the loop goes from 16.3 % worse to 0.2 % better, and
-/// [`NINE`] from 2.8 % to 0.01 % worse.)
+/// them); [`NINE`] 1.5 % worse. (Measured with the formation's sides in round 1; round 1
+/// now keeps the sides the free round's pairs pass on, and from the free round the loop
+/// ends 0.2 % better, [`NINE`] 0.01 % worse; from the searched paths round 1 takes the
+/// formation's sides as before.)
 #[test]
 fn the_free_round_finds_where_the_uavs_meet() {
     for (circles, formation, what) in [(LOOP, SQUARE, "the loop"), (NINE, ROWS, "six through nine")]
@@ -460,7 +461,7 @@ fn the_free_round_finds_where_the_uavs_meet() {
         let searched = ratio(false);
         let free = ratio(true);
         assert!(
-            searched > 1.02,
+            searched > 1.03,
             "{what} from the searched paths: {:+.2} % (no longer worse from there)",
             100.0 * (searched - 1.0)
         );

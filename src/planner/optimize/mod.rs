@@ -153,7 +153,8 @@ pub struct OptimizeSettings {
     /// above the ordered plan, at most 2.6 %, where 4 were, up to 16.3 %
     /// (`tests/optimize_schemes.rs`, `the_free_round_finds_where_the_uavs_meet`), and
     /// the rounds settle sooner. Since round 1 keeps the sides pairs pass on in it (unless
-    /// they nearly collide), none is past 2 %, and without the free round 24 are.
+    /// they nearly collide), none is past 2 %; without the free round, round 1 takes the
+    /// formation's sides from the searched paths as before.
     pub free_round: bool,
     /// Once the simultaneous rounds settle, the UAVs whose split half-planes press against
     /// each other are solved together in clusters of at most this many, each pressed pair

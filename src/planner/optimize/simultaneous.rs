@@ -28,7 +28,7 @@ use super::flown::uncovered_deviation;
 use super::joint::{self, Settled};
 use super::qp::{FixedQp, Layout, Qp, UavData, solver_settings, status_name};
 use super::separation::HalfPlane;
-use super::split::{split_planes, worst_pair, worst_pair_where};
+use super::split::{RoundOne, split_planes, worst_pair, worst_pair_where};
 use super::watch::{WATCH_SOLVES, watched_rows, widen};
 use super::{
     DAMPED_FROM, DroneSolution, FormationProblem, OptimizeSettings, Optimized, Scheme, ScpStatus,
@@ -91,7 +91,13 @@ pub(super) fn solve(
             &boxes,
             &at.positions,
             threshold,
-            round == 0 && !settings.keep_sides,
+            // The free round's sides are where the UAVs want to fly; the searched paths'
+            // may be squeezed or swapped.
+            (round == 0 && !settings.keep_sides).then_some(if free {
+                RoundOne::Free
+            } else {
+                RoundOne::Searched
+            }),
             &mut normals,
             threads,
         );
@@ -782,7 +788,7 @@ mod tests {
             boxes,
             &positions,
             threshold,
-            first_round,
+            first_round.then_some(RoundOne::Searched),
             &mut normals,
             1,
         );
@@ -854,7 +860,7 @@ mod tests {
         }
         let positions: Vec<Vec<Vec2>> = problem.drones.iter().map(|d| d.path.clone()).collect();
         let threshold = problem.separation_target() + OptimizeSettings::default().candidate_margin;
-        let sides = |first_round| {
+        let sides = |first_round: Option<RoundOne>| {
             let mut normals = HashMap::new();
             let planes = split_planes(
                 &problem,
@@ -868,20 +874,26 @@ mod tests {
             // UAV 1's planes (against UAV 2, the only pair): the side each keeps it on.
             planes[0].iter().map(|h| h.n.y.signum()).collect::<Vec<_>>()
         };
-        let later = sides(false);
+        let later = sides(None);
         assert!(
             !later.is_empty() && later.iter().all(|&s| s < 0.0),
             "{later:?}"
         );
         // Where the starts and goals are fixed (the first and last interval) they decide:
         // the formation's side has no room there.
-        let first = sides(true);
+        let first = sides(Some(RoundOne::Searched));
         let n = first.len();
         assert!(n > 4, "{first:?}");
         assert!(first[2..n - 2].iter().all(|&s| s > 0.0), "{first:?}");
         assert!(
             first[..2].iter().chain(&first[n - 2..]).all(|&s| s < 0.0),
             "{first:?}"
+        );
+        // From the free round the pair 0.6 m apart keeps the side it passes on.
+        let free = sides(Some(RoundOne::Free));
+        assert!(
+            !free.is_empty() && free.iter().all(|&s| s < 0.0),
+            "{free:?}"
         );
     }
 }

@@ -15,6 +15,17 @@ use crate::planner::parallel;
 /// The last round's split directions per pair (i, j), i < j: (interval k, n), sorted by k.
 pub(super) type Normals = HashMap<(usize, usize), Vec<(usize, Vec2)>>;
 
+/// What round 1 starts from, which decides whose sides it trusts ([`split_planes`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum RoundOne {
+    /// The searched paths, which may hold a pair on the side the search squeezed or swapped
+    /// it to: the formation's sides decide.
+    Searched,
+    /// The free round's trajectories: a pair keeps the side it passes on where the two have
+    /// room ([`FIRST_ROUND_KEEPS_SIDE`]).
+    Free,
+}
+
 /// Intervals per block of the broad phase.
 const BLOCK: usize = 16;
 
@@ -71,7 +82,7 @@ struct Split<'a> {
     threshold: f64,
     /// Round 1's split ([`split_planes`]): along the formation's sides, and pairs farther
     /// than `threshold` but within `reach` get a wide split.
-    first_round: bool,
+    first_round: Option<RoundOne>,
     reach: f64,
     /// The distance each pair is split for: R_safe's target and both sides' margins.
     r: f64,
@@ -126,12 +137,15 @@ impl Split<'_> {
         preferred: Option<Vec2>,
     ) -> Vec2 {
         let dist = closest.norm();
-        if self.first_round {
+        if let Some(start) = self.first_round {
             // The side they pass on only where the boxes have room for it as it is: a
             // direction turned to fit (a single file) is the formation's to choose, or the
             // pair's order could flip from one interval to the next.
             let passing = closest / dist;
-            if dist >= FIRST_ROUND_KEEPS_SIDE * self.r && self.fits(i, j, k, passing) {
+            if start == RoundOne::Free
+                && dist >= FIRST_ROUND_KEEPS_SIDE * self.r
+                && self.fits(i, j, k, passing)
+            {
                 return passing;
             }
             return self.fitting(i, j, k, fallback_normal(self.problem, i, j, k));
@@ -310,9 +324,10 @@ impl PairSplit {
 /// Round 1 (`first_round`) starts from trajectories that ignore each other (the free
 /// round's, or the searched paths, which may hold a pair on the side the search squeezed or
 /// swapped it to), and a pair's side sticks from round to round.
-/// So round 1 splits a close pair along the side it passes on where the two stay
-/// [`FIRST_ROUND_KEEPS_SIDE`] of the split distance apart and the sample boxes have room for
-/// that side, and otherwise along the formation's side (the shape's relative vector, turned
+/// So round 1 (`first_round`) splits a close pair along the side it passes on where it
+/// starts from the free round ([`RoundOne::Free`]), the two stay [`FIRST_ROUND_KEEPS_SIDE`]
+/// of the split distance apart and the sample boxes have room for that side, and otherwise
+/// along the formation's side (the shape's relative vector, turned
 /// with the center; the nearest direction with room where the boxes have none), and also the pairs farther apart than `threshold` whose previous positions come
 /// within one formation spacing more ([`FIRST_ROUND_REACH`]): at every [`WIDE_STRIDE`]th
 /// sample each keeps R_safe/2 on its side of the line through the midpoint of their
@@ -328,7 +343,7 @@ pub(super) fn split_planes(
     boxes: &[Vec<Option<Rect>>],
     positions: &[Vec<Vec2>],
     threshold: f64,
-    first_round: bool,
+    first_round: Option<RoundOne>,
     previous: &mut Normals,
     threads: usize,
 ) -> Vec<Vec<HalfPlane>> {
@@ -340,7 +355,7 @@ pub(super) fn split_planes(
         blocks: Blocks::of(positions),
         threshold,
         first_round,
-        reach: if first_round {
+        reach: if first_round.is_some() {
             threshold + FIRST_ROUND_REACH * neighbour_spacing(&problem.shape)
         } else {
             threshold
