@@ -186,14 +186,22 @@ fn row_trees() -> impl Strategy<Value = Vec<(f64, f64, f64)>> {
     prop::collection::vec((10.0..30.0f64, 8.0..32.0f64, 0.8..2.2f64), 6..12)
 }
 
-/// The first `n` maps proptest draws from `trees` with seed 14, as the `proptest!` tests
-/// below do (the first 64 are [`simultaneous_is_feasible_where_ordered_is`]' for the square).
-fn drawn(trees: impl Strategy<Value = Vec<(f64, f64, f64)>>, n: u32) -> Vec<Vec<(f64, f64, f64)>> {
+/// The seed of the sampled maps and of proptest's draws.
+const SEED: u8 = 14;
+
+/// The first `n` maps proptest draws from `trees` with `seed`, as the `proptest!` tests
+/// below do with [`SEED`] (the first 64 are [`simultaneous_is_feasible_where_ordered_is`]'
+/// for the square).
+fn drawn(
+    trees: impl Strategy<Value = Vec<(f64, f64, f64)>>,
+    n: u32,
+    seed: u8,
+) -> Vec<Vec<(f64, f64, f64)>> {
     use proptest::test_runner::{Config, RngSeed, TestRunner};
     let maps = std::sync::Mutex::new(Vec::new());
     let mut runner = TestRunner::new(Config {
         cases: n,
-        rng_seed: RngSeed::Fixed(14),
+        rng_seed: RngSeed::Fixed(seed.into()),
         failure_persistence: None,
         ..Config::default()
     });
@@ -206,14 +214,15 @@ fn drawn(trees: impl Strategy<Value = Vec<(f64, f64, f64)>>, n: u32) -> Vec<Vec<
     maps.into_inner().expect("no panic while drawing")
 }
 
-/// `n` maps of `trees`, the same on every run.
+/// `n` maps of `trees`, the same on every run of a `seed`.
 fn sample(
     trees: impl Strategy<Value = Vec<(f64, f64, f64)>>,
     n: usize,
+    seed: u8,
 ) -> Vec<Vec<(f64, f64, f64)>> {
     use proptest::strategy::ValueTree;
     use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
-    let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[14; 32]);
+    let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[seed; 32]);
     let mut runner = TestRunner::new_with_rng(Config::default(), rng);
     (0..n)
         .map(|_| trees.new_tree(&mut runner).expect("a random map").current())
@@ -224,7 +233,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         // 64 random maps: 57 that both schemes plan, about 2 s in the test profile.
         cases: 64,
-        rng_seed: proptest::test_runner::RngSeed::Fixed(14),
+        rng_seed: proptest::test_runner::RngSeed::Fixed(SEED as u64),
         ..ProptestConfig::default()
     })]
 
@@ -251,7 +260,7 @@ proptest! {
 #[test]
 fn six_in_rows_through_denser_trees() {
     let mut ratios = Vec::new();
-    for circles in sample(row_trees(), 64) {
+    for circles in sample(row_trees(), 64, SEED) {
         match compare(&circles, ROWS, Start::Searched) {
             Outcome::Skipped => {}
             Outcome::Infeasible(e) => panic!("ordered planned {circles:?}, simultaneous: {e}"),
@@ -288,8 +297,8 @@ fn six_in_rows_through_denser_trees() {
 #[test]
 fn the_rounds_keep_the_ordered_plan() {
     let maps = [
-        (SQUARE, sample(square_trees(), 32)),
-        (ROWS, sample(row_trees(), 32)),
+        (SQUARE, sample(square_trees(), 32, SEED)),
+        (ROWS, sample(row_trees(), 32, SEED)),
     ];
     let mut ratios = Vec::new();
     for (formation, maps) in maps {
@@ -519,11 +528,16 @@ fn the_maps_where_round_1_took_the_formations_sides() {
 #[test]
 #[ignore = "minutes: the 800 maps behind the README's scheme comparison"]
 fn the_scheme_comparison_over_800_maps() {
+    // Another seed's maps by hand (the README's seeds 15–17): SCHEMES_SEED=15.
+    let seed = match std::env::var("SCHEMES_SEED") {
+        Ok(v) => v.parse().expect("SCHEMES_SEED: a seed 0–255"),
+        Err(_) => SEED,
+    };
     let sets = [
-        ("square, sampler", SQUARE, sample(square_trees(), 200)),
-        ("square, proptest", SQUARE, drawn(square_trees(), 200)),
-        ("six in rows, sampler", ROWS, sample(row_trees(), 200)),
-        ("six in rows, proptest", ROWS, drawn(row_trees(), 200)),
+        ("square, sampler", SQUARE, sample(square_trees(), 200, seed)),
+        ("square, proptest", SQUARE, drawn(square_trees(), 200, seed)),
+        ("six in rows, sampler", ROWS, sample(row_trees(), 200, seed)),
+        ("six in rows, proptest", ROWS, drawn(row_trees(), 200, seed)),
     ];
     // Each set on its own thread; a map's outcome does not depend on the threads.
     let outcomes: Vec<(&str, usize, Outcome)> = std::thread::scope(|scope| {
@@ -585,13 +599,15 @@ fn the_scheme_comparison_over_800_maps() {
         only_ordered.is_empty(),
         "only the ordered scheme plans {only_ordered:?}"
     );
-    assert!(
-        ratios.len() >= 650,
-        "only {} maps planned by both",
-        ratios.len()
-    );
     assert!((median - 1.0).abs() < 1e-3, "median {median}");
-    assert!(within >= 590, "{within} within 0.1 %");
+    if seed == SEED {
+        assert!(
+            ratios.len() >= 650,
+            "only {} maps planned by both",
+            ratios.len()
+        );
+        assert!(within >= 590, "{within} within 0.1 %");
+    }
     // Issue 14 asks for none.
     assert!(past.is_empty(), "past 2 %: {past:?}");
 }

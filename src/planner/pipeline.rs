@@ -287,7 +287,12 @@ pub fn optimize_stage(
     };
     // An operator who sees a longer flight than searched should find why in the log.
     let ms = started.elapsed().as_secs_f64() * 1e3;
-    tracing::info!(horizon = points - 1, reason = %first, ms, "searched horizon infeasible; re-densifying");
+    tracing::info!(
+        horizon = points - 1,
+        reason = %first,
+        ms,
+        "searched horizon infeasible; re-densifying"
+    );
     let ids: Vec<u32> = scenario.drones.iter().map(|d| d.id).collect();
     let mut tried = Vec::new();
     for factor in HORIZON_REPAIRS {
@@ -419,9 +424,11 @@ fn attach(plan: &mut Plan, scenario: &Scenario, stage: StageOutput) {
         rounds: stage.optimized.rounds,
         joined: stage.optimized.joined,
     });
-    if stage.points_used != stage.points_searched {
+    // A repair may end at the searched number of points (re-densified, not longer): that
+    // the first attempt failed says it was repaired, not the count.
+    if let Some(reason) = stage.repair_reason {
         metrics.horizon_repaired_from = Some(stage.points_searched.saturating_sub(1));
+        metrics.horizon_repair_reason = Some(reason);
     }
-    metrics.horizon_repair_reason = stage.repair_reason;
     plan.metrics = Some(metrics);
 }

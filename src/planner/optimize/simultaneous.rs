@@ -3,11 +3,12 @@
 //! between the two. A free round first solves every UAV without separation rows, from the
 //! searched paths ([`free_round`]), so that round 1 splits the pairs where the UAVs would
 //! meet; round 1 splits them along the sides they pass on there, or the formation's sides
-//! where they would nearly collide, and holds the formation's neighbours apart too ([`split_planes`](super::split::split_planes)). A round's QPs are
-//! independent, so they run on scoped worker threads, one per core. Each QP is first solved
-//! without the bound rows that have room to spare at the UAV's previous trajectory (and the
-//! far pairs' rows), then checked against all of them ([`super::watch`]). A UAV whose inputs
-//! did not move keeps its trajectory when that satisfies its new QP ([`Round::idle`]).
+//! where they would nearly collide, and holds the formation's neighbours apart too
+//! ([`split_planes`](super::split::split_planes)). A round's QPs are independent, so they
+//! run on scoped worker threads, one per core. Each QP is first solved without the bound
+//! rows that have room to spare at the UAV's previous trajectory (and the far pairs' rows),
+//! then checked against all of them ([`super::watch`]). A UAV whose inputs did not move
+//! keeps its trajectory when that satisfies its new QP ([`Round::idle`]).
 //!
 //! From round [`MARGIN_CHECKED_FROM`] on, when the problem names its obstacles, each round
 //! checks what the flown curves keep ([`uncovered_deviation`]) and, where a curve would

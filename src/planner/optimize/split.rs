@@ -80,8 +80,9 @@ struct Split<'a> {
     positions: &'a [Vec<Vec2>],
     blocks: Blocks,
     threshold: f64,
-    /// Round 1's split ([`split_planes`]): along the formation's sides, and pairs farther
-    /// than `threshold` but within `reach` get a wide split.
+    /// Round 1's split and what it starts from ([`split_planes`]): sides as
+    /// [`RoundOne`] says, and pairs farther than `threshold` but within `reach` get a wide
+    /// split.
     first_round: Option<RoundOne>,
     reach: f64,
     /// The distance each pair is split for: R_safe's target and both sides' margins.
@@ -229,11 +230,11 @@ impl Split<'_> {
 
 /// Round 1 keeps the side a close pair passes on in the trajectories it starts from where
 /// they stay at least this fraction of the split distance apart over the interval (and the
-/// boxes have room for that side); closer, the formation's side. Where each UAV flying alone (the free round) passes its neighbour
-/// with room, that side is where the two want to be; where they would collide, their side
-/// says little and the formation's decides. Over the scheme comparison's 800 random maps
-/// and three more seeds' 800 (2591 that both schemes plan) this left none more than 2 %
-/// above the priority order, where the formation's side everywhere left 9 (up to +23.1 %;
+/// boxes have room for that side); closer, the formation's side. Where each UAV flying
+/// alone (the free round) passes its neighbour with room, that side is where the two want
+/// to be; where they would collide, their side says little and the formation's decides.
+/// Over the scheme comparison's 800 random maps and three more seeds' 800 (2591 that both
+/// schemes plan) this left none more than 2 % above the priority order, where the formation's side everywhere left 9 (up to +23.1 %;
 /// through three trees the priority order swings a UAV round the outside of its neighbour
 /// at a turn, against the formation's side). Of the fractions tried, 0.3 left two maps
 /// unplanned, 0.4 and 0.45 one or two past 2 %, 0.5 one (+4.75 %).
@@ -323,14 +324,14 @@ impl PairSplit {
 ///
 /// Round 1 (`first_round`) starts from trajectories that ignore each other (the free
 /// round's, or the searched paths, which may hold a pair on the side the search squeezed or
-/// swapped it to), and a pair's side sticks from round to round.
-/// So round 1 (`first_round`) splits a close pair along the side it passes on where it
-/// starts from the free round ([`RoundOne::Free`]), the two stay [`FIRST_ROUND_KEEPS_SIDE`]
-/// of the split distance apart and the sample boxes have room for that side, and otherwise
-/// along the formation's side (the shape's relative vector, turned
-/// with the center; the nearest direction with room where the boxes have none), and also the pairs farther apart than `threshold` whose previous positions come
-/// within one formation spacing more ([`FIRST_ROUND_REACH`]): at every [`WIDE_STRIDE`]th
-/// sample each keeps R_safe/2 on its side of the line through the midpoint of their
+/// swapped it to), and a pair's side sticks from round to round. So round 1 splits a close
+/// pair along the side it passes on where it starts from the free round
+/// ([`RoundOne::Free`]), the two stay [`FIRST_ROUND_KEEPS_SIDE`] of the split distance apart
+/// and the sample boxes have room for that side, and otherwise along the formation's side
+/// (the shape's relative vector, turned with the center; the nearest direction with room
+/// where the boxes have none), and also the pairs farther apart than `threshold` whose
+/// previous positions come within one formation spacing more ([`FIRST_ROUND_REACH`]): at
+/// every [`WIDE_STRIDE`]th sample each keeps R_safe/2 on its side of the line through the midpoint of their
 /// previous positions ([`HalfPlane::far`]). Without these the QPs, which all start from
 /// trajectories that ignore each other, plan formation neighbours through each other
 /// wherever the formation compresses, and the next round splits them from where they
