@@ -522,8 +522,8 @@ fn the_maps_where_round_1_took_the_formations_sides() {
 /// The scheme comparison's figures (this file's doc, the README's "Simultaneous vs
 /// ordered"): 800 maps, 200 of each family's sampler ([`sample`]) and 200 of each family's
 /// strategy as proptest draws them ([`drawn`]), planned by both schemes. Prints the counts
-/// the README gives and asserts them, so that a change that loses a map fails here. 31 s in
-/// release on two cores, after the build; run with
+/// the README gives and asserts them, so that a change that loses a map fails here. 12–14 s
+/// in release on two cores, after the build; run with
 /// `cargo test --release --test optimize_schemes -- --ignored --nocapture over_800`.
 #[test]
 #[ignore = "minutes: the 800 maps behind the README's scheme comparison"]
