@@ -234,10 +234,11 @@ impl Split<'_> {
 /// alone (the free round) passes its neighbour with room, that side is where the two want
 /// to be; where they would collide, their side says little and the formation's decides.
 /// Over the scheme comparison's 800 random maps and three more seeds' 800 (2591 that both
-/// schemes plan) this left none more than 2 % above the priority order, where the formation's side everywhere left 9 (up to +23.1 %;
-/// through three trees the priority order swings a UAV round the outside of its neighbour
-/// at a turn, against the formation's side). Of the fractions tried, 0.3 left two maps
-/// unplanned, 0.4 and 0.45 one or two past 2 %, 0.5 one (+4.75 %).
+/// schemes plan) this left none more than 2 % above the priority order, where the
+/// formation's side everywhere left 9 (up to +23.1 %; through three trees the priority
+/// order swings a UAV round the outside of its neighbour at a turn, against the
+/// formation's side). Of the fractions tried, 0.3 left two maps unplanned, 0.4 and 0.45 one
+/// or two past 2 %, 0.5 one (+4.75 %).
 const FIRST_ROUND_KEEPS_SIDE: f64 = 0.35;
 
 /// A wide split holds a far pair apart at every this many samples: enough that a UAV cannot
@@ -331,11 +332,11 @@ impl PairSplit {
 /// (the shape's relative vector, turned with the center; the nearest direction with room
 /// where the boxes have none), and also the pairs farther apart than `threshold` whose
 /// previous positions come within one formation spacing more ([`FIRST_ROUND_REACH`]): at
-/// every [`WIDE_STRIDE`]th sample each keeps R_safe/2 on its side of the line through the midpoint of their
-/// previous positions ([`HalfPlane::far`]). Without these the QPs, which all start from
-/// trajectories that ignore each other, plan formation neighbours through each other
-/// wherever the formation compresses, and the next round splits them from where they
-/// collided. These far splits are not kept for later rounds.
+/// every [`WIDE_STRIDE`]th sample each keeps R_safe/2 on its side of the line through the
+/// midpoint of their previous positions ([`HalfPlane::far`]). Without these the QPs, which
+/// all start from trajectories that ignore each other, plan formation neighbours through
+/// each other wherever the formation compresses, and the next round splits them from where
+/// they collided. These far splits are not kept for later rounds.
 ///
 /// `previous` holds the directions of the last round and is updated; every interval in it
 /// is split again. The pairs are split on `threads` threads. Returns each UAV's half-planes.
